@@ -165,7 +165,7 @@ void TriaxialProtocol::validate() const {
 
   require(std::isfinite(servo.stability_fraction) && servo.stability_fraction > 0.0 && servo.stability_fraction <= 1.0,
           p + "servo.stability_fraction", "must be in (0, 1]", servo.stability_fraction);
-  fraction(servo.approach_threshold, p + "servo.approach_threshold", true);
+  fraction(servo.handover_fraction, p + "servo.handover_fraction", true);
   require(servo.update_steps >= 10 && servo.update_steps <= 100000, p + "servo.update_steps",
           "must be in [10, 100000]", servo.update_steps);
 
@@ -266,7 +266,7 @@ json TriaxialProtocol::to_json() const {
         {"max_attempts", packing.max_attempts}}},
       {"servo",
        {{"stability_fraction", servo.stability_fraction},
-        {"approach_threshold", servo.approach_threshold},
+        {"handover_fraction", servo.handover_fraction},
         {"update_steps", servo.update_steps}}},
       {"consolidation",
        {{"stress_tolerance", consolidation.stress_tolerance},
@@ -354,7 +354,7 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
   });
   r.object("servo", [&](detail::ObjectReader& s) {
     s.read("stability_fraction", p.servo.stability_fraction);
-    s.read("approach_threshold", p.servo.approach_threshold);
+    s.read("handover_fraction", p.servo.handover_fraction);
     s.read("update_steps", p.servo.update_steps);
   });
   r.object("consolidation", [&](detail::ObjectReader& s) {

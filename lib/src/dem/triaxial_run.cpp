@@ -80,7 +80,7 @@ public:
   Test(Engine& engine, const Particle& particle, const TriaxialProtocol& protocol, const CellDesign& cell,
        const Deck& deck, const RunOptions& options, TriaxialResult& result, double deadline)
       : e_(engine), particle_(particle), p_(protocol), cell_(cell), deck_(deck), options_(options), result_(result),
-        deadline_(deadline), n_(cell.plates), r_(n_), area_(n_), force_(n_), latched_(n_, false) {
+        deadline_(deadline), n_(cell.plates), r_(n_), area_(n_), force_(n_) {
     dt_ = p_.timestep();
     p0_ = p_.loading.confining_pressure_Pa;
     total_mass_ = cell_.clump_mass_kg * p_.particles.count;
@@ -203,36 +203,50 @@ private:
     return s / n_;
   }
 
-  // Sets every lateral plate's target to p0 x its current area with the admittance gain;
-  // while `approach` is on, a plate that has not yet carried `approach_threshold` of its
-  // target closes in at the compaction rate. The top platen likewise if `top` is on.
-  void update_servos(bool approach, bool top) {
-    const double rate = p_.packing.compaction_strain_rate_per_s;
+  // Stress control: every lateral plate's target is p0 x its current area, the top platen's
+  // p0 x the cross-section, each followed with the admittance gain (wall velocity
+  // G (F_target - F)).
+  void update_servos(bool top) {
     for (int i = 0; i < n_; ++i) {
       const double target = p0_ * area_[i];
-      if (force_[i] >= p_.servo.approach_threshold * target) latched_[i] = true;
-      double kp = servo_admittance(p_, area_[i]) * target / lateral_vmax_;
-      if (approach && !latched_[i]) kp = rate * r_[i] / lateral_vmax_;
+      const double kp = servo_admittance(p_, area_[i]) * target / lateral_vmax_;
       const std::string id = "side" + std::to_string(i);
       e_.command("fix_modify " + id + " servo/target_val " + fmt(target));
       e_.command("fix_modify " + id + " servo/ctrlParam " + fmt(kp) + " 0 0");
     }
     if (top) {
       const double target = p0_ * section_;
-      if (f_top_ >= p_.servo.approach_threshold * target) top_latched_ = true;
-      double kp = servo_admittance(p_, section_) * target / top_vmax_;
-      if (approach && !top_latched_) kp = rate * height_ / top_vmax_;
+      const double kp = servo_admittance(p_, section_) * target / top_vmax_;
       e_.command("fix_modify top servo/target_val " + fmt(target));
       e_.command("fix_modify top servo/ctrlParam " + fmt(kp) + " 0 0");
     }
   }
+
+  // Isotropic compaction: every wall closes in at the same strain rate (velocity = rate x its
+  // distance from the axis or the bottom), so the sample keeps its shape and fabric while it
+  // jams. The rate is the compaction rate while the mean stress is below 30 % of p0 and falls
+  // linearly to zero at p0. Velocity control through the servo: an unreachable force target
+  // makes the controller's output kp x vel_max.
+  void update_compaction(double mean_stress) {
+    const double x = mean_stress / p0_;
+    const double rate = p_.packing.compaction_strain_rate_per_s * std::clamp((1.0 - x) / 0.7, 0.0, 1.0);
+    for (int i = 0; i < n_; ++i) {
+      const std::string id = "side" + std::to_string(i);
+      e_.command("fix_modify " + id + " servo/target_val " + fmt(1e6 * p0_ * area_[i]));
+      e_.command("fix_modify " + id + " servo/ctrlParam " + fmt(std::max(rate, 1e-9) * r_[i] / lateral_vmax_) + " 0 0");
+    }
+    e_.command("fix_modify top servo/target_val " + fmt(1e6 * p0_ * section_));
+    e_.command("fix_modify top servo/ctrlParam " + fmt(std::max(rate, 1e-9) * height_ / top_vmax_) + " 0 0");
+  }
+
+  double mean_stress() const { return (2.0 * lateral_stress() + 0.5 * (top_stress() + bottom_stress())) / 3.0; }
 
   // ---- packing
   void grow() {
     StageClock clock(result_.stages, "grow", steps_);
     const double f0 = p_.packing.initial_radius_fraction;
     read_walls();
-    update_servos(true, true);
+    update_compaction(mean_stress());
     if (f0 >= 1.0) return;
     stage("grow_begin");
     const int every = 5;  // the template's growth_every
@@ -254,7 +268,7 @@ private:
       e_.command("variable growq equal " + fmt(std::pow(s_next / s_now, 1.0 / applications)));
       run(update, init);
       read_walls();
-      update_servos(true, true);
+      update_compaction(mean_stress());
       progress("grow", 0, static_cast<double>(k) / chunks, "radius " + fmt(s_next) + " R");
     }
     const double s_now = f0 * e_.atom_radii().at(0) / r_start;
@@ -278,6 +292,20 @@ private:
     long long used = 0;
     int held = 0;
     double lat = 0, top = 0, bottom = 0, speed = 0;
+    // Isotropic compaction until the mean stress is near the target, then every wall on its
+    // own servo.
+    while (used < max_steps) {
+      run(update);
+      used += update;
+      read_walls();
+      const double x = mean_stress() / p0_;
+      progress("consolidate", 0, std::min(0.99, static_cast<double>(used) / max_steps),
+               "compaction: mean stress " + fmt(std::round(mean_stress())) + " Pa, rms speed " + fmt(rms_speed()) + " m/s");
+      if (x >= p_.servo.handover_fraction) break;
+      update_compaction(mean_stress());
+    }
+    update_servos(true);
+    int disagree = 0;
     while (true) {
       run(update);
       used += update;
@@ -290,18 +318,28 @@ private:
       const bool ok = std::abs(lat) < tol && std::abs(top) < tol && std::abs(bottom) < tol &&
                       speed < p_.consolidation.speed_tolerance_m_per_s;
       held = ok ? held + 1 : 0;
-      update_servos(true, true);
+      // A static sample carries the same axial force at both platens. This LIGGGHTS build
+      // occasionally stops counting some contacts in the top servo platen's force (seen after
+      // violent compaction); such a packing is regenerated, never measured.
+      const bool still = speed < p_.consolidation.speed_tolerance_m_per_s && std::abs(lat) < tol;
+      disagree = still && std::abs(top_stress() - bottom_stress()) > 0.05 * p0_ ? disagree + 1 : 0;
+      if (disagree >= 5)
+        throw RejectedPacking{"platen forces disagree in a static sample (top " + fmt(std::round(top_stress())) +
+                              " Pa, bottom " + fmt(std::round(bottom_stress())) + " Pa): LIGGGHTS lost contacts of the top platen"};
+      update_servos(true);
       progress("consolidate", 0, std::min(0.99, static_cast<double>(used) / max_steps),
                "lateral " + fmt(std::round(lateral_stress())) + " Pa, axial " + fmt(std::round(top_stress())) +
                    " Pa, rms speed " + fmt(speed) + " m/s");
       if (held >= p_.consolidation.hold_checks) break;
       if (used >= max_steps) {
+        e_.command("write_dump all custom/vtk " + result_.run_dir + "/failed_packing.vtk id type x y z vx vy vz radius");
         double lo = 1e300, hi = -1e300;
         for (int i = 0; i < n_; ++i) lo = std::min(lo, force_[i] / area_[i]), hi = std::max(hi, force_[i] / area_[i]);
         throw RunFailure{"the confining stress was not reached within consolidation.max_time_s = " +
                          fmt(p_.consolidation.max_time_s) + " s: lateral stress error " + fmt(lat) +
                          " (plates from " + fmt(lo / p0_) + " to " + fmt(hi / p0_) + " of the target), axial " +
-                         fmt(top) + ", bottom " + fmt(bottom) + ", rms speed " + fmt(speed) + " m/s"};
+                         fmt(top) + ", bottom " + fmt(bottom) + ", rms speed " + fmt(speed) +
+                         " m/s (top platen at z = " + fmt(z_top_) + " m; particles in failed_packing.vtk)"};
       }
     }
     result_.confining_pressure_measured_Pa = lateral_stress();
@@ -346,7 +384,7 @@ private:
       init = false;
       steps -= n;
       read_walls();
-      update_servos(false, false);
+      update_servos(false);
     }
   }
 
@@ -427,8 +465,6 @@ private:
   double deadline_;
   int n_;
   std::vector<double> r_, area_, force_;
-  std::vector<bool> latched_;
-  bool top_latched_ = false;
   bool needs_init_ = true;
   double z_top_ = 0, height_ = 0, f_top_ = 0, f_bottom_ = 0, section_ = 0;
   double dt_ = 0, p0_ = 0, total_mass_ = 0, lateral_vmax_ = 0, top_vmax_ = 0;
@@ -450,7 +486,7 @@ ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, do
   if (!in) throw RunFailure{"the deck wrote no compression samples (" + file.string() + ")"};
   ShearSamples samples;
   StressStrainCurve& c = samples.curve;
-  double ke_sum = 0;
+  double ke_sum = 0, mismatch = 0, force_sum = 0;
   auto push = [&](double eps, double sa, double sl, double ev, double phi, int phase) {
     c.axial_strain.push_back(eps), c.axial_stress_Pa.push_back(sa), c.lateral_stress_Pa.push_back(sl);
     c.volumetric_strain.push_back(ev), c.packing_fraction.push_back(phi), c.phase.push_back(phase);
@@ -480,6 +516,8 @@ ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, do
     good = good && static_cast<bool>(row);
     if (!good) throw RunFailure{"cannot read the compression sample line '" + line + "' in " + file.string()};
     ke_sum += ke;
+    mismatch += std::abs(ftop + fbottom);
+    force_sum += 0.5 * (std::abs(ftop) + std::abs(fbottom));
     const double height = ztop;
     const auto sides = polygon_sides(r);
     double section = 0, lateral_area = 0;
@@ -494,6 +532,10 @@ ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, do
          cell.solid_volume_m3 / volume, phase);
   }
   if (c.size() < 3) throw RunFailure{"too few compression samples in " + file.string()};
+  // Quasi-static compression: both platens carry the same force (to the stress waves).
+  if (mismatch > 0.1 * force_sum)
+    throw RunFailure{"the platen forces disagree by " + fmt(mismatch / force_sum) +
+                     " on average during the compression (LIGGGHTS lost contacts of a platen)"};
   samples.mean_kinetic_energy_J = ke_sum / static_cast<double>(c.size() - 1);
   return samples;
 }
@@ -519,19 +561,22 @@ TriaxialResult run_in_process(const Particle& particle, const TriaxialProtocol& 
   const double deadline = options.timeout_s > 0 ? wall0 + options.timeout_s : 0.0;
 
   double insertion_fraction = 0.0;
+  // A retry after interlocking grows the clumps from a larger radius (a ring of n touching
+  // spheres lets a sphere of radius f R through its hole only below f = 1 / (2 sin(pi / n))).
+  TriaxialProtocol attempt_protocol = protocol;
   try {
     for (int attempt = 0;; ++attempt) {
       result.packing_attempts = attempt + 1;
-      const CellDesign cell = design_cell(protocol, particle, insertion_fraction);
+      const CellDesign cell = design_cell(attempt_protocol, particle, insertion_fraction);
       const Deck deck = render_triaxial_deck(template_text, template_name,
-                                             {protocol, particle, cell, derive_seeds(seed, attempt), run_dir.string()});
+                                             {attempt_protocol, particle, cell, derive_seeds(seed, attempt), run_dir.string()});
       io::write_text(run_dir / "deck", deck.text);
       for (const auto& [name, stl] : cell_meshes(cell)) io::write_text(run_dir / "mesh" / name, stl);
       fs::remove(run_dir / "shear_samples.txt");
       const fs::path log = run_dir / "log";
       if (attempt > 0 && fs::exists(log)) fs::rename(log, run_dir / ("log.attempt" + std::to_string(attempt)));
       auto engine = open_liggghts({log, options.communicator});
-      Test test(*engine, particle, protocol, cell, deck, options, result, deadline);
+      Test test(*engine, particle, attempt_protocol, cell, deck, options, result, deadline);
       try {
         test.setup_and_pack();
       } catch (const RejectedPacking& r) {
@@ -539,8 +584,13 @@ TriaxialResult run_in_process(const Particle& particle, const TriaxialProtocol& 
         result.rejected_packings.push_back("attempt " + std::to_string(attempt + 1) + ": " + r.message);
         if (attempt + 1 >= protocol.packing.max_attempts)
           throw RunFailure{"no clean packing in " + std::to_string(attempt + 1) + " attempts; last: " + r.message};
-        if (r.message.rfind("inserted", 0) == 0)
+        if (r.message.rfind("inserted", 0) == 0) {
           insertion_fraction = 0.75 * cell.insertion_fraction;  // a larger cell for the next try
+        } else {
+          auto& f0 = attempt_protocol.packing.initial_radius_fraction;
+          f0 += 0.5 * (1.0 - f0);
+          result.rejected_packings.back() += "; next attempt grows from " + fmt(f0) + " R";
+        }
         continue;
       }
       test.compress();

@@ -102,6 +102,33 @@ def stats(values):
             "cv": sd / abs(m) if sd is not None and m else None}
 
 
+WINDOWS = [0.0005, 0.001, 0.0025, 0.005]
+
+
+def window_slopes(csv_path):
+    """Least-squares slopes of axial stress over [0, w] on the loading branch, for each w in
+    WINDOWS, from a run's stress_strain.csv (the library's initial-slope estimator with
+    analysis.window_strain = w)."""
+    import csv
+    eps, sig = [], []
+    with open(csv_path) as f:
+        for row in csv.DictReader(f):
+            if int(row["phase"]) == 0 and (not eps or float(row["axial_strain"]) >= eps[-1]):
+                eps.append(float(row["axial_strain"]))
+                sig.append(float(row["axial_stress_Pa"]))
+    out = {}
+    for w in WINDOWS:
+        x = [e for e in eps if e <= w * (1 + 1e-9)]
+        y = sig[:len(x)]
+        n = len(x)
+        if n < 3 or x[-1] < 0.9 * w:
+            continue
+        mx, my = sum(x) / n, sum(y) / n
+        sxx = sum((a - mx) ** 2 for a in x)
+        out[f"slope-0-{100 * w:g}%"] = sum((a - mx) * (b - my) for a, b in zip(x, y)) / sxx
+    return out
+
+
 def estimators(result):
     """Every modulus estimator of one run result, by name (Pa)."""
     m = result.get("moduli", {})
@@ -109,6 +136,9 @@ def estimators(result):
            "unload-reload": m.get("unload_reload_Pa"), "reload": m.get("reload_Pa")}
     for s in m.get("secants", []):
         out[f"secant-{100 * s['strain']:g}%"] = s.get("modulus_Pa")
+    csv_path = os.path.join(result.get("run_dir", ""), "stress_strain.csv")
+    if result.get("status") == "ok" and os.path.exists(csv_path):
+        out.update(window_slopes(csv_path))
     return out
 
 

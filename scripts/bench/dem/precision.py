@@ -38,6 +38,7 @@ VARIANTS = {
     "packing friction 0": {"packing.friction": 0.0},
     "packing friction 0.25": {"packing.friction": 0.25},
     "consolidation speed 2e-3": {"consolidation.speed_tolerance_m_per_s": 0.002},
+    "compaction 10/s": {"packing.compaction_strain_rate_per_s": 10.0},
     "unload-reload at 0.3 %": {"loading.unload_reload.enabled": True, "loading.unload_reload.at_strain": 0.003,
                                "loading.unload_reload.amplitude": 0.0005},
 }
@@ -81,7 +82,8 @@ def run_set(name, shape, particles, overrides, seeds, cache, cache_path, work):
 
 def print_table(title, rows):
     print(f"\n{title}")
-    ests = ["initial-slope", "secant-0.25%", "secant-0.5%", "hyperbolic", "secant-0.1%", "unload-reload"]
+    ests = ["slope-0-0.05%", "slope-0-0.1%", "initial-slope", "secant-0.1%", "secant-0.25%", "hyperbolic",
+            "unload-reload"]
     print(f"{'configuration':38s} {'core-s/run':>10s} " + " ".join(f"{e:>22s}" for e in ests))
     for label, s in rows:
         cells = []

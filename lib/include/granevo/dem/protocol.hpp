@@ -80,7 +80,7 @@ struct PackingSettings {
   double insertion_packing_fraction = 0.3;  ///< full-size solid fraction of the insertion cell
   double assumed_packing_fraction = 0.58;   ///< used only to size the cell for H / D
   int growth_steps = 3000;
-  double compaction_strain_rate_per_s = 20.0;  ///< wall closing rate while the walls are unloaded
+  double compaction_strain_rate_per_s = 20.0;  ///< isotropic closing rate of the walls (below 30 % of the target stress)
   /// Grain friction while packing (unset: contact.friction). Low friction while packing
   /// mimics the tapping that densifies the experiment's samples.
   std::optional<double> friction = 0.1;
@@ -91,13 +91,14 @@ struct PackingSettings {
   int max_attempts = 3;                     ///< packings tried (new derived seed each) before failing
 };
 
-/// The servo-controlled walls. Wall velocity = G (F_target - F) with the admittance G chosen
-/// as `stability_fraction` of the explicit stability limit of the wall contacts (pressure
-/// independent); while a wall carries less than `approach_threshold` of its target it closes
-/// in at the compaction rate instead.
+/// The walls. While packing they close in together at one strain rate (isotropic compaction,
+/// slowing down as the mean stress approaches the target) until the mean stress reaches
+/// `handover_fraction` of the confining stress; from then on each wall is servo-controlled:
+/// wall velocity = G (F_target - F) with the admittance G chosen as `stability_fraction` of
+/// the explicit stability limit of its contacts (pressure independent).
 struct ServoSettings {
   double stability_fraction = 0.25;
-  double approach_threshold = 0.5;
+  double handover_fraction = 0.9;
   int update_steps = 200;                  ///< targets (stress x current area) refreshed every this many steps
 };
 
