@@ -33,6 +33,7 @@ struct TriaxialArgs {
   bool json = false;
   bool no_plot = false;
   bool independent_seeds = false;
+  bool fitness = false;
   std::vector<std::string> sets;
 };
 
@@ -72,6 +73,12 @@ dem::Particle make_particle(const TriaxialArgs& a) {
 
 dem::TriaxialProtocol make_protocol(const TriaxialArgs& a) {
   json j = a.protocol_file.empty() ? json::object() : io::read_json(a.protocol_file);
+  if (a.fitness) {
+    // The fitness protocol's settings under anything the user gives explicitly.
+    json base = dem::TriaxialProtocol::fitness().to_json();
+    base.merge_patch(j);
+    j = base;
+  }
   if (a.particles > 0) j["particles"]["count"] = a.particles;
   if (a.confining_pressure > 0) j["loading"]["confining_pressure_Pa"] = a.confining_pressure;
   if (!a.template_file.empty()) j["deck"]["template_path"] = fs::absolute(a.template_file).string();
@@ -231,8 +238,9 @@ void add_triaxial_command(CLI::App& app) {
                 "Mix the seeds with the shape instead of using common random numbers");
   cmd->add_option("--confining-pressure", a->confining_pressure, "Confining stress in Pa (default 85000)");
   cmd->add_option("--protocol", a->protocol_file, "A protocol JSON (partial; defaults fill the rest)");
+  cmd->add_flag("--fitness", a->fitness, "Use the fitness protocol (compress to 0.3 % only, as campaigns do)");
   cmd->add_option("--set", a->sets, "Override a protocol setting: key.path=value (repeatable)");
-  cmd->add_option("--estimator", a->estimator, "Default modulus estimator: initial-slope, secant, hyperbolic, unload-reload");
+  cmd->add_option("--estimator", a->estimator, "Default modulus estimator: small-strain-slope (0-0.1 %), initial-slope (0-0.25 %), secant, hyperbolic, unload-reload");
   cmd->add_option("--template", a->template_file, "Your own deck template (see liggghts_templates/triaxial.in.template)");
   cmd->add_option("--out", a->out, "Output folder (default triaxial_out)");
   cmd->add_option("--timeout", a->timeout, "Wall-clock limit per packing in s (default none)");

@@ -39,8 +39,10 @@ def main():
     top = fig.add_subplot(2, 1, 1)
     zoom = fig.add_subplot(2, 2, 3)
     vol = fig.add_subplot(2, 2, 4)
+    max_strain = 0.0
     for i, path in enumerate(a.csv):
         c = read(path)
+        max_strain = max(max_strain, 100 * max(c["axial_strain"]))
         eps = [100 * e for e in c["axial_strain"]]
         q = [(s - l) / 1e3 for s, l in zip(c["axial_stress_Pa"], c["lateral_stress_Pa"])]
         label = os.path.basename(os.path.dirname(os.path.abspath(path))) if len(a.csv) > 1 else None
@@ -55,8 +57,8 @@ def main():
                   f"(grey: modulus window 0-{100 * a.window:g} %)")
     if len(a.csv) > 1 and len(a.csv) <= 12:
         top.legend(fontsize=7, ncol=4)
-    zoom.set_xlim(0, 1)
-    zoom.set_xlabel("axial strain (%)")
+    zoom.set_xlim(0, min(1.0, max_strain) if max_strain > 0 else 1.0)
+    zoom.set_xlabel("axial strain (%), first 1 %")
     zoom.set_ylabel("axial stress - initial (kPa)")
     vol.set_xlabel("axial strain (%)")
     vol.set_ylabel("volumetric strain (%, compaction > 0)")

@@ -25,6 +25,7 @@ inline dem::TriaxialProtocol quick_protocol(int clumps, double final_strain = 0.
   p.particles.count = clumps;
   p.loading.final_strain = final_strain;
   p.analysis.window_strain = std::min(p.analysis.window_strain, final_strain);
+  p.analysis.small_strain_window = std::min(p.analysis.small_strain_window, final_strain);
   p.analysis.hyperbolic_max_strain = final_strain;
   return p;
 }

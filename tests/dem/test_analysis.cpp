@@ -74,6 +74,22 @@ TEST_CASE("estimators on a hyperbolic stress-strain curve", "[unit]") {
   CHECK(m.initial_slope_Pa < e0);
   CHECK(m.initial_slope_Pa > a / ((a + b * 0.0025) * (a + b * 0.0025)));  // tangent at the window's end
   CHECK(std::isnan(m.unload_reload_Pa));
+  // The small-strain slope (0-0.1 %) is the same fit over the first 41 samples: steeper.
+  double tx = 0, ty = 0, txx = 0, txy = 0;
+  int tn = 0;
+  for (int i = 0; i <= 40; ++i) {
+    const double e = 2.5e-5 * i, q = e / (a + b * e);
+    tx += e, ty += q, txx += e * e, txy += e * q, ++tn;
+  }
+  CHECK(m.small_window_points == 41);
+  CHECK(m.small_strain_slope_Pa == Approx((txy - tx * ty / tn) / (txx - tx * tx / tn)).epsilon(1e-9));
+  CHECK(m.small_strain_slope_Pa > m.initial_slope_Pa);
+  CHECK(m.small_strain_slope_Pa < e0);
+  CHECK(modulus_of(m, ModulusEstimator::SmallStrainSlope, s) == m.small_strain_slope_Pa);
+  // A curve that stops short of a window cannot give that window's slope.
+  AnalysisSettings wide;
+  wide.window_strain = 0.05;
+  CHECK(std::isnan(analyse_moduli(c, wide).initial_slope_Pa));
   CHECK(modulus_of(m, ModulusEstimator::Secant, s) == m.secants.at(0).modulus_Pa);
   CHECK(modulus_of(m, ModulusEstimator::Hyperbolic, s) == m.hyperbolic_Pa);
 }

@@ -36,6 +36,15 @@ TEST_CASE("default protocol is the paper's and validates", "[unit]") {
   CHECK(p.inertial_number() == Approx(5e-3 * std::sqrt(1200.0 / 85e3)));
 }
 
+TEST_CASE("the fitness protocol is the default one compressed to 0.3 %", "[unit]") {
+  const TriaxialProtocol f = TriaxialProtocol::fitness();
+  REQUIRE_NOTHROW(f.validate());
+  CHECK(f.loading.final_strain == 0.003);
+  CHECK(f.analysis.estimator == ModulusEstimator::SmallStrainSlope);
+  CHECK(f.analysis.small_strain_window == 0.001);
+  CHECK(f.loading.confining_pressure_Pa == TriaxialProtocol{}.loading.confining_pressure_Pa);
+}
+
 TEST_CASE("protocol JSON round trip", "[unit]") {
   TriaxialProtocol p;
   p.particles.count = 123;

@@ -146,16 +146,26 @@ double secant_modulus(const StressStrainCurve& c, double strain) {
   return kNaN;
 }
 
+LineFit window_slope(const StressStrainCurve& c, double window) {
+  std::vector<double> x, y;
+  for (std::size_t i : loading_branch(c))
+    if (c.axial_strain[i] <= window * (1 + 1e-9)) x.push_back(c.axial_strain[i]), y.push_back(c.axial_stress_Pa[i]);
+  LineFit line = fit_line(x, y);
+  // A curve that stops short of the window cannot give its slope.
+  if (x.empty() || x.back() < 0.9 * window) line.slope = line.intercept = line.slope_stderr = kNaN;
+  return line;
+}
+
 Moduli analyse_moduli(const StressStrainCurve& c, const AnalysisSettings& s) {
   c.check();
   Moduli m;
   const auto idx = loading_branch(c);
-  std::vector<double> x, y;
-  for (std::size_t i : idx)
-    if (c.axial_strain[i] <= s.window_strain * (1 + 1e-9)) x.push_back(c.axial_strain[i]), y.push_back(c.axial_stress_Pa[i]);
-  const LineFit line = fit_line(x, y);
+  const LineFit line = window_slope(c, s.window_strain);
   m.initial_slope_Pa = line.slope;
   m.window_points = line.points;
+  const LineFit small = window_slope(c, s.small_strain_window);
+  m.small_strain_slope_Pa = small.slope;
+  m.small_window_points = small.points;
   for (double e : s.secant_strains) m.secants.push_back({e, secant_modulus(c, e)});
 
   std::vector<double> he, hq;
@@ -179,6 +189,7 @@ Moduli analyse_moduli(const StressStrainCurve& c, const AnalysisSettings& s) {
 
 double modulus_of(const Moduli& m, ModulusEstimator e, const AnalysisSettings& s) {
   switch (e) {
+    case ModulusEstimator::SmallStrainSlope: return m.small_strain_slope_Pa;
     case ModulusEstimator::InitialSlope: return m.initial_slope_Pa;
     case ModulusEstimator::Secant:
       for (const auto& sec : m.secants)

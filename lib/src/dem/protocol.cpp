@@ -12,6 +12,7 @@ using nlohmann::json;
 
 std::string to_string(ModulusEstimator e) {
   switch (e) {
+    case ModulusEstimator::SmallStrainSlope: return "small-strain-slope";
     case ModulusEstimator::InitialSlope: return "initial-slope";
     case ModulusEstimator::Secant: return "secant";
     case ModulusEstimator::Hyperbolic: return "hyperbolic";
@@ -21,10 +22,12 @@ std::string to_string(ModulusEstimator e) {
 }
 
 ModulusEstimator parse_modulus_estimator(const std::string& name, const std::string& where) {
-  for (auto e : {ModulusEstimator::InitialSlope, ModulusEstimator::Secant, ModulusEstimator::Hyperbolic,
+  for (auto e : {ModulusEstimator::SmallStrainSlope, ModulusEstimator::InitialSlope, ModulusEstimator::Secant,
+                 ModulusEstimator::Hyperbolic,
                  ModulusEstimator::UnloadReload})
     if (to_string(e) == name) return e;
-  throw InputError(where, "must be one of initial-slope, secant, hyperbolic, unload-reload", "'" + name + "'");
+  throw InputError(where, "must be one of small-strain-slope, initial-slope, secant, hyperbolic, unload-reload",
+                   "'" + name + "'");
 }
 
 const std::vector<std::string>& deck_hooks() {
@@ -72,6 +75,14 @@ PropertyValue property_from_json(const json& j, const std::string& where) {
 }
 
 }  // namespace
+
+TriaxialProtocol TriaxialProtocol::fitness() {
+  TriaxialProtocol p;
+  p.loading.final_strain = 0.003;
+  p.analysis.hyperbolic_max_strain = 0.003;
+  p.analysis.secant_strains = {0.001, 0.0025};
+  return p;
+}
 
 double TriaxialProtocol::normal_stiffness_N_per_m() const {
   return contact.normal_stiffness_N_per_m ? *contact.normal_stiffness_N_per_m
@@ -193,6 +204,9 @@ void TriaxialProtocol::validate() const {
             "must be < loading.final_strain", loading.unload_reload.at_strain);
   }
 
+  positive(analysis.small_strain_window, p + "analysis.small_strain_window");
+  require(analysis.small_strain_window <= loading.final_strain, p + "analysis.small_strain_window",
+          "must be <= loading.final_strain", analysis.small_strain_window);
   positive(analysis.window_strain, p + "analysis.window_strain");
   require(analysis.window_strain <= loading.final_strain, p + "analysis.window_strain",
           "must be <= loading.final_strain", analysis.window_strain);
@@ -285,6 +299,7 @@ json TriaxialProtocol::to_json() const {
           {"amplitude", loading.unload_reload.amplitude}}}}},
       {"analysis",
        {{"estimator", to_string(analysis.estimator)},
+        {"small_strain_window", analysis.small_strain_window},
         {"window_strain", analysis.window_strain},
         {"hyperbolic_max_strain", analysis.hyperbolic_max_strain},
         {"secant_strains", analysis.secant_strains}}},
@@ -379,6 +394,7 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
     std::string estimator = to_string(p.analysis.estimator);
     s.read("estimator", estimator);
     p.analysis.estimator = parse_modulus_estimator(estimator, s.path("estimator"));
+    s.read("small_strain_window", p.analysis.small_strain_window);
     s.read("window_strain", p.analysis.window_strain);
     s.read("hyperbolic_max_strain", p.analysis.hyperbolic_max_strain);
     s.read("secant_strains", p.analysis.secant_strains);

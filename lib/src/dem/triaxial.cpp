@@ -29,17 +29,20 @@ double number(const json& j, const char* key) {
 json moduli_to_json(const Moduli& m) {
   json secants = json::array();
   for (const auto& s : m.secants) secants.push_back({{"strain", s.strain}, {"modulus_Pa", number(s.modulus_Pa)}});
-  return {{"initial_slope_Pa", number(m.initial_slope_Pa)},
+  return {{"small_strain_slope_Pa", number(m.small_strain_slope_Pa)},
+          {"initial_slope_Pa", number(m.initial_slope_Pa)},
           {"secants", secants},
           {"hyperbolic_Pa", number(m.hyperbolic_Pa)},
           {"hyperbolic_rms_Pa", number(m.hyperbolic_rms_Pa)},
           {"unload_reload_Pa", number(m.unload_reload_Pa)},
           {"reload_Pa", number(m.reload_Pa)},
-          {"window_points", m.window_points}};
+          {"window_points", m.window_points},
+          {"small_window_points", m.small_window_points}};
 }
 
 Moduli moduli_from_json(const json& j) {
   Moduli m;
+  m.small_strain_slope_Pa = number(j, "small_strain_slope_Pa");
   m.initial_slope_Pa = number(j, "initial_slope_Pa");
   if (j.contains("secants"))
     for (const auto& s : j["secants"]) m.secants.push_back({number(s, "strain"), number(s, "modulus_Pa")});
@@ -48,6 +51,7 @@ Moduli moduli_from_json(const json& j) {
   m.unload_reload_Pa = number(j, "unload_reload_Pa");
   m.reload_Pa = number(j, "reload_Pa");
   m.window_points = j.value("window_points", 0);
+  m.small_window_points = j.value("small_window_points", 0);
   return m;
 }
 
@@ -113,6 +117,7 @@ json TriaxialResult::to_json(bool with_curve) const {
       {"stages", stage_list},
       {"core_seconds", core_seconds},
       {"wall_seconds", wall_seconds},
+      {"run_wall_seconds", run_wall_seconds},
       {"steps", steps},
   };
   if (with_curve) {
@@ -171,6 +176,7 @@ TriaxialResult TriaxialResult::from_json(const json& j) {
       r.stages.push_back({s.value("name", ""), number(s, "core_seconds"), number(s, "wall_seconds"), s.value("steps", 0LL)});
   r.core_seconds = number(j, "core_seconds");
   r.wall_seconds = number(j, "wall_seconds");
+  r.run_wall_seconds = number(j, "run_wall_seconds");
   r.steps = j.value("steps", 0LL);
   if (j.contains("curve")) {
     const auto& c = j["curve"];

@@ -133,12 +133,17 @@ private:
     const DeckStage* s = deck_.stage(name);
     if (!s) throw RunFailure{"deck has no stage '" + name + "'"};
     for (const auto& [line, command] : stage_commands(*s)) {
-      e_.command(command);
       // A deck 'run' inside a stage advances time too.
       std::istringstream in(command);
       std::string word;
       long long n = 0;
-      if (in >> word && word == "run" && in >> n) steps_ += n;
+      const bool is_run = in >> word && word == "run";
+      const double t0 = wall_seconds();
+      e_.command(command);
+      if (is_run) {
+        result_.run_wall_seconds += wall_seconds() - t0;
+        if (in >> n) steps_ += n;
+      }
     }
     // A stage may replace fixes the contact model points to: the next run must re-initialise.
     needs_init_ = true;
@@ -164,7 +169,9 @@ private:
     if (deadline_ > 0 && wall_seconds() > deadline_) throw RunFailure{"timed out"};
     init = init || needs_init_;
     needs_init_ = false;
+    const double t0 = wall_seconds();
     e_.command("run " + std::to_string(steps) + (init ? " post no" : " pre no post no"));
+    result_.run_wall_seconds += wall_seconds() - t0;
     steps_ += steps;
   }
 

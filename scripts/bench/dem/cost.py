@@ -8,7 +8,9 @@ cost per sphere-step, and granevo's overhead over LIGGGHTS' own loop time.
 
 Overhead = (wall time of the whole evaluation in the worker) / (sum of LIGGGHTS' "Loop time"
 over every run command) - 1: what granevo adds (deck rendering, instance creation, the
-runs' set-ups, servo updates between runs, output) to the time LIGGGHTS spends integrating.
+runs' set-ups, servo updates between runs, output) to the time LIGGGHTS spends integrating;
+split into LIGGGHTS' own set-up of each run command (run wall time - loop time) and
+granevo's work between the run commands.
 Runs one evaluation at a time under nice; results are cached in build/bench-cache/cost/.
 """
 import argparse
@@ -50,12 +52,16 @@ def main():
                 for s in r["stages"]:
                     stages.setdefault(s["name"], []).append(s["core_seconds"])
             wall = stats([r["wall_seconds"] for r in ok])["mean"]
+            run_wall = stats([r.get("run_wall_seconds") for r in ok])["mean"]
             loop = stats([r.get("liggghts_loop_seconds") for r in ok])["mean"]
             core = stats([r["core_seconds"] for r in ok])["mean"]
             steps = stats([r["steps"] for r in ok])["mean"]
             row = {"protocol": pname, "clumps": n, "spheres": ok[0]["spheres"], "runs": len(ok),
                    "core_seconds": core, "wall_seconds": wall, "liggghts_loop_seconds": loop,
-                   "overhead": wall / loop - 1 if loop else None, "steps": steps,
+                   "overhead": wall / loop - 1 if loop else None,
+                   "overhead_liggghts_run_setup": (run_wall - loop) / loop if loop and run_wall else None,
+                   "overhead_granevo_between_runs": (wall - run_wall) / loop if loop and run_wall else None,
+                   "steps": steps,
                    "microseconds_per_sphere_step": 1e6 * core / (steps * ok[0]["spheres"]),
                    "stages_core_seconds": {k: sum(v) / len(v) for k, v in stages.items()},
                    "youngs_modulus_Pa": stats([r["youngs_modulus_Pa"] for r in ok])["mean"],
@@ -67,13 +73,14 @@ def main():
     with open(a.out, "w") as f:
         json.dump(report, f, indent=1)
     print(f"{'protocol':18s} {'clumps':>6s} {'core-s':>7s} {'insert':>7s} {'grow':>6s} {'consol':>7s} "
-          f"{'shear':>7s} {'output':>6s} {'us/sph-step':>11s} {'overhead':>8s} {'E (MPa)':>8s}")
+          f"{'shear':>7s} {'output':>6s} {'us/sph-step':>11s} {'overhead':>8s} {'(set-ups':>8s} {'between)':>8s} {'E (MPa)':>8s}")
     for r in report["rows"]:
         s = r["stages_core_seconds"]
         print(f"{r['protocol']:18s} {r['clumps']:6d} {r['core_seconds']:7.1f} {s.get('insert', 0):7.2f} "
               f"{s.get('grow', 0):6.2f} {s.get('consolidate', 0):7.2f} {s.get('shear', 0):7.2f} "
               f"{s.get('output', 0):6.2f} {r['microseconds_per_sphere_step']:11.3f} "
-              f"{100 * (r['overhead'] or 0):7.1f}% {r['youngs_modulus_Pa'] / 1e6:8.1f}")
+              f"{100 * (r['overhead'] or 0):7.1f}% {100 * (r['overhead_liggghts_run_setup'] or 0):7.1f}% "
+              f"{100 * (r['overhead_granevo_between_runs'] or 0):7.1f}% {r['youngs_modulus_Pa'] / 1e6:8.1f}")
     print(f"wrote {a.out}")
 
 

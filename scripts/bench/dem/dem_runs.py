@@ -132,7 +132,8 @@ def window_slopes(csv_path):
 def estimators(result):
     """Every modulus estimator of one run result, by name (Pa)."""
     m = result.get("moduli", {})
-    out = {"initial-slope": m.get("initial_slope_Pa"), "hyperbolic": m.get("hyperbolic_Pa"),
+    out = {"small-strain-slope": m.get("small_strain_slope_Pa"), "initial-slope": m.get("initial_slope_Pa"),
+           "hyperbolic": m.get("hyperbolic_Pa"),
            "unload-reload": m.get("unload_reload_Pa"), "reload": m.get("reload_Pa")}
     for s in m.get("secants", []):
         out[f"secant-{100 * s['strain']:g}%"] = s.get("modulus_Pa")

@@ -16,7 +16,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from dem_runs import ROOT, provenance, load_cache, log, stats, triaxial  # noqa: E402
+from dem_runs import ROOT, estimators, provenance, load_cache, log, stats, triaxial  # noqa: E402
 
 ANGLES_DEG = [60, 75, 90, 105, 120, 135, 150, 165, 180]
 KT = {"k_cal": 0.2, "k_cal/4": 0.05, "k_cal/20": 0.01, "0": 0.0}
@@ -45,19 +45,23 @@ def main():
             config = {"shape": shape, "particles": a.particles,
                       "set": {"contact.tangential_stiffness_ratio": ratio, "loading.final_strain": a.final_strain,
                               "analysis.hyperbolic_max_strain": a.final_strain}}
-            values, phis = [], []
+            values, phis, per_estimator = [], [], {}
             for seed in seeds:
                 r = triaxial(config, seed, work, cache, cache_path)
                 total_core += r.get("core_seconds") or 0.0
                 if r.get("status") == "ok":
                     values.append(r["youngs_modulus_Pa"])
                     phis.append(r["packing_fraction"])
+                    for name, v in estimators(r).items():
+                        per_estimator.setdefault(name, []).append(v)
                 else:
                     log(f"k_t {label} {deg} deg seed {seed}: failed: {r.get('message')}")
             s = stats(values)
             series.append({"bond_angle_deg": deg, "theta_rad": math.radians(deg) / 2, "mean_Pa": s["mean"],
                            "stderr_Pa": s["stderr"], "cv": s["cv"], "n": s["n"], "values_Pa": values,
-                           "packing_fraction": stats(phis)["mean"]})
+                           "packing_fraction": stats(phis)["mean"],
+                           "estimators": {k: {"mean_Pa": stats(v)["mean"], "stderr_Pa": stats(v)["stderr"]}
+                                          for k, v in per_estimator.items()}})
             log(f"k_t {label:8s} {deg:3d} deg: E = {s['mean'] / 1e6:.2f} +- {(s['stderr'] or 0) / 1e6:.2f} MPa "
                 f"(phi {stats(phis)['mean']:.3f})")
         report["series"][label] = {"tangential_stiffness_ratio": ratio, "points": series}

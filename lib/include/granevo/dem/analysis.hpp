@@ -59,6 +59,7 @@ struct SecantModulus {
 /// (e.g. no unload-reload cycle, too few points).
 struct Moduli {
   static constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
+  double small_strain_slope_Pa = kNone;  ///< least-squares slope of axial stress over [0, small_strain_window]
   double initial_slope_Pa = kNone;   ///< least-squares slope of axial stress over [0, window]
   std::vector<SecantModulus> secants;
   double hyperbolic_Pa = kNone;      ///< initial tangent of the Duncan-Chang fit
@@ -66,16 +67,20 @@ struct Moduli {
   double unload_reload_Pa = kNone;   ///< least-squares slope of the unloading branch
   double reload_Pa = kNone;          ///< least-squares slope of the reloading branch
   int window_points = 0;
+  int small_window_points = 0;
 };
 
 [[nodiscard]] Moduli analyse_moduli(const StressStrainCurve& curve, const AnalysisSettings& settings);
 
-/// The value of `estimator` from `m` (for InitialSlope, Secant at settings.window_strain, ...).
+/// The value of `estimator` from `m` (Secant: the secant at settings.window_strain).
 [[nodiscard]] double modulus_of(const Moduli& m, ModulusEstimator estimator, const AnalysisSettings& settings);
 
 /// Secant modulus (sigma(strain) - sigma(0)) / strain on the first loading branch, with
 /// sigma(strain) linearly interpolated; NaN if the curve does not reach `strain`.
 [[nodiscard]] double secant_modulus(const StressStrainCurve& curve, double strain);
+
+/// Least-squares slope of axial stress over [0, window] on the loading branch.
+[[nodiscard]] LineFit window_slope(const StressStrainCurve& curve, double window);
 
 struct CurveFigures {
   double peak_axial_stress_Pa = 0.0;

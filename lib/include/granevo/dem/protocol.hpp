@@ -131,6 +131,7 @@ struct LoadingSettings {
 };
 
 enum class ModulusEstimator {
+  SmallStrainSlope,  ///< least-squares slope of axial stress over [0, small_strain_window]
   InitialSlope,  ///< least-squares slope of axial stress over [0, window]
   Secant,        ///< (sigma(window) - sigma(0)) / window
   Hyperbolic,    ///< initial tangent 1/a of q = eps / (a + b eps) fitted over [0, hyperbolic_max_strain]
@@ -138,12 +139,17 @@ enum class ModulusEstimator {
 };
 
 [[nodiscard]] std::string to_string(ModulusEstimator e);
-/// "initial-slope", "secant", "hyperbolic", "unload-reload"; throws InputError naming `where`.
+/// "small-strain-slope", "initial-slope", "secant", "hyperbolic", "unload-reload"; throws
+/// InputError naming `where`.
 [[nodiscard]] ModulusEstimator parse_modulus_estimator(const std::string& name, const std::string& where = "estimator");
 
+/// The default fitness is the small-strain slope over 0-0.1 %: docs/triaxial.md shows it is
+/// 2-4x less noisy per core-second than the 0-0.25 % slope and separates rods from compact
+/// trimers at every packing size tried.
 struct AnalysisSettings {
-  ModulusEstimator estimator = ModulusEstimator::InitialSlope;
-  double window_strain = 0.0025;           ///< the paper's "near zero strain": 0-0.25 %
+  ModulusEstimator estimator = ModulusEstimator::SmallStrainSlope;
+  double small_strain_window = 0.001;      ///< window of the small-strain slope: 0-0.1 %
+  double window_strain = 0.0025;           ///< window of the initial slope: 0-0.25 %
   double hyperbolic_max_strain = 0.02;
   std::vector<double> secant_strains{0.0025, 0.005};
 };
@@ -178,6 +184,11 @@ struct TriaxialProtocol {
   AnalysisSettings analysis;
   NumericsSettings numerics;
   DeckSettings deck;
+
+  /// The protocol for fitness evaluations (campaigns): the defaults, compressed only to
+  /// 0.3 % strain, which every small-strain estimator needs and costs a fraction of the 4 %
+  /// test (docs/triaxial.md, "precision per cost").
+  [[nodiscard]] static TriaxialProtocol fitness();
 
   /// Throws InputError naming the key path ("loading.final_strain: must be > 0, got -1").
   void validate() const;

@@ -64,6 +64,7 @@ struct TriaxialResult {
   std::vector<StageCost> stages;
   double core_seconds = 0.0;
   double wall_seconds = 0.0;
+  double run_wall_seconds = 0.0;   ///< wall time inside LIGGGHTS' run commands (set-ups included)
   long long steps = 0;
 
   [[nodiscard]] bool ok() const { return status == "ok"; }
