@@ -53,6 +53,8 @@ def triaxial(config, seed, work_dir, cache, cache_path, keep_curve=False):
         return cache[key]
     out = os.path.join(work_dir, f"run_{abs(hash(key)) % 10**12:012d}")
     cmd = ["nice", "-n", "10", GRANEVO, "triaxial", "--out", out, "--seed", str(seed), "--json", "--no-plot"]
+    if config.get("fitness"):
+        cmd.append("--fitness")
     if "shape" in config:
         cmd += ["--shape", config["shape"]]
     else:

@@ -22,10 +22,13 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from dem_runs import ROOT, provenance, estimators, load_cache, log, stats, triaxial  # noqa: E402
 
-# The fitness protocol: the default protocol compressed to 1 % (enough for every estimator
-# near zero strain), so a replicate costs what a campaign pays for it.
+# The study's baseline: the default protocol of commit feb4bb3 (servo stability fraction
+# 0.25) compressed to 1 %, enough for every estimator near zero strain, so a replicate costs
+# about what a campaign pays for it. The "headline" part measures the shipped defaults
+# instead: TriaxialProtocol::fitness() (granevo triaxial --fitness).
 FITNESS = {"loading.final_strain": 0.01, "analysis.hyperbolic_max_strain": 0.01,
-           "analysis.secant_strains": [0.001, 0.0025, 0.005]}
+           "analysis.secant_strains": [0.001, 0.0025, 0.005], "servo.stability_fraction": 0.25}
+HEADLINE_SIZES = [300, 600]
 SHAPES = {"tri": "triangle trimer", "rod3": "straight rod"}
 SIZES = [150, 300, 600, 1200]
 VARIANT_SIZE = 300
@@ -69,8 +72,10 @@ def summarise(results):
     return out
 
 
-def run_set(name, shape, particles, overrides, seeds, cache, cache_path, work):
+def run_set(name, shape, particles, overrides, seeds, cache, cache_path, work, fitness_flag=False):
     config = {"shape": shape, "particles": particles, "set": dict(FITNESS, **overrides)}
+    if fitness_flag:
+        config = {"shape": shape, "particles": particles, "fitness": True, "set": overrides}
     results = []
     for seed in seeds:
         r = triaxial(config, seed, work, cache, cache_path)
@@ -84,6 +89,8 @@ def print_table(title, rows):
     print(f"\n{title}")
     ests = ["slope-0-0.05%", "slope-0-0.1%", "initial-slope", "secant-0.1%", "secant-0.25%", "hyperbolic",
             "unload-reload"]
+    if any("small-strain-slope" in s["estimators"] for _, s in rows):
+        ests = ["small-strain-slope", "initial-slope", "secant-0.1%", "secant-0.25%", "hyperbolic"]
     print(f"{'configuration':38s} {'core-s/run':>10s} " + " ".join(f"{e:>22s}" for e in ests))
     for label, s in rows:
         cells = []
@@ -97,7 +104,7 @@ def print_table(title, rows):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--part", choices=["sizes", "variants", "all"], default="all")
+    ap.add_argument("--part", choices=["sizes", "variants", "headline", "all"], default="all")
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--out", default=os.path.join(ROOT, "scripts", "bench", "dem", "results", "precision.json"))
     ap.add_argument("--quick", action="store_true", help="3 seeds, smallest size only (smoke test)")
@@ -108,17 +115,30 @@ def main():
     cache_path = os.path.join(work, "runs.jsonl")
     cache = load_cache(cache_path)
     report = {"provenance": provenance(), "benchmark": "dem precision per cost", "target_relative_stderr": TARGET, "fitness_protocol": FITNESS,
-              "seeds": seeds, "sizes": {}, "variants": {}}
+              "seeds": seeds, "sizes": {}, "variants": {}, "headline": {}}
     if os.path.exists(a.out):
         with open(a.out) as f:
             old = json.load(f)
         report["sizes"], report["variants"] = old.get("sizes", {}), old.get("variants", {})
+        report["headline"] = old.get("headline", {})
+        report["provenance_of_parts"] = old.get("provenance_of_parts", {})
+    report.setdefault("provenance_of_parts", {})
     if a.part in ("sizes", "all"):
         for shape in SHAPES:
             for n in (SIZES[:1] if a.quick else SIZES):
                 report["sizes"][f"{shape} N={n}"] = dict(shape=shape, particles=n,
                                                          **run_set("size", shape, n, {}, seeds, cache, cache_path, work))
+    if a.part in ("headline", "all"):
+        report["provenance_of_parts"]["headline"] = report["provenance"]
+        for shape in SHAPES:
+            for n in HEADLINE_SIZES:
+                report["headline"][f"{shape} N={n}"] = dict(
+                    shape=shape, particles=n, protocol="TriaxialProtocol::fitness() (--fitness)",
+                    **run_set("headline", shape, n, {}, seeds, cache, cache_path, work, fitness_flag=True))
+    if a.part in ("sizes", "all"):
+        report["provenance_of_parts"]["sizes"] = report["provenance"]
     if a.part in ("variants", "all"):
+        report["provenance_of_parts"]["variants"] = report["provenance"]
         for name, overrides in VARIANTS.items():
             for shape in SHAPES:
                 report["variants"][f"{name} / {shape}"] = dict(
@@ -132,6 +152,9 @@ def main():
             report["sizes"].items(), key=lambda kv: (kv[1]["shape"], kv[1]["particles"])))
     if report["variants"]:
         print_table(f"Protocol variants at {VARIANT_SIZE} clumps", list(report["variants"].items()))
+    if report["headline"]:
+        print_table("Headline: the shipped fitness protocol (granevo triaxial --fitness), default estimator "
+                    "small-strain-slope = slope-0-0.1%", list(report["headline"].items()))
     print(f"\nwrote {a.out}")
 
 

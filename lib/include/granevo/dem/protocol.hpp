@@ -97,7 +97,7 @@ struct PackingSettings {
 /// wall velocity = G (F_target - F) with the admittance G chosen as `stability_fraction` of
 /// the explicit stability limit of its contacts (pressure independent).
 struct ServoSettings {
-  double stability_fraction = 0.25;
+  double stability_fraction = 0.5;   ///< 0.25 lagged twice as much (2.6 % vs 1.3 % lateral error)
   double handover_fraction = 0.9;
   int update_steps = 200;                  ///< targets (stress x current area) refreshed every this many steps
 };
