@@ -103,7 +103,7 @@ TEST_CASE("the same seed gives the same curve, another seed another", "[dem]") {
   CHECK(a.curve.axial_stress_Pa != c.curve.axial_stress_Pa);
 }
 
-TEST_CASE("a broken deck gives a failed status with LIGGGHTS' message; the caller survives", "[dem]") {
+TEST_CASE("a broken deck gives a failed status with LIGGGHTS' message and the caller survives", "[dem]") {
   const std::string good = default_triaxial_template();
   const auto write_template = [](const std::string& name, const std::string& text) {
     const auto path = dem_run_dir(name) / "broken.template";
@@ -159,21 +159,23 @@ TEST_CASE("invalid input is refused before LIGGGHTS runs", "[dem]") {
   CHECK_THROWS_WITH(run_triaxial(Particle::from_shape("tri"), p, 1, o), Catch::Contains("unreachable"));
   TriaxialProtocol few = quick_protocol(4);
   CHECK_THROWS_WITH(run_triaxial(Particle::from_shape("rod3"), few, 1, o), Catch::Contains("particles.count"));
+  TriaxialProtocol narrow = quick_protocol(60);
+  CHECK_THROWS_WITH(run_triaxial(Particle(), narrow, 1, o), Catch::Contains("sphere diameters wide"));
   TriaxialProtocol fast = quick_protocol(100);
   fast.numerics.timestep_s = 5e-6;
   CHECK_THROWS_WITH(run_triaxial(Particle::from_shape("tri"), fast, 1, o), Catch::Contains("timestep"));
 }
 
 TEST_CASE("ten evaluations in one process do not grow memory without bound", "[dem]") {
-  const TriaxialProtocol p = quick_protocol(60, 0.0005);
-  const Particle sphere;
+  const TriaxialProtocol p = quick_protocol(100, 0.0005);
+  const Particle dimer = Particle::from_shape("dimer");
   for (bool isolated : {false, true}) {
     std::vector<long> rss;
     for (int i = 0; i < 10; ++i) {
       RunOptions o;
       o.run_dir = dem_run_dir("memory_" + std::to_string(i));
       o.isolated = isolated;
-      const TriaxialResult r = run_triaxial(sphere, p, 100 + i, o);
+      const TriaxialResult r = run_triaxial(dimer, p, 100 + i, o);
       INFO(r.message);
       REQUIRE(r.ok());
       rss.push_back(granevo::testing::resident_bytes());
@@ -208,7 +210,7 @@ TEST_CASE("replicates: mean, standard error, common random numbers", "[dem]") {
   CHECK(f.seeds.front() != 40);
 }
 
-TEST_CASE("granevo triaxial writes its outputs; a broken template exits non-zero", "[dem]") {
+TEST_CASE("granevo triaxial writes its outputs and exits non-zero for a broken template", "[dem]") {
   const auto out = dem_run_dir("cli_ok");
   const auto r = granevo::testing::run_cli({"triaxial", "--shape", "dimer", "--particles", "100", "--seeds", "2",
                                             "--set", "loading.final_strain=0.003", "--out", out.string()});

@@ -118,6 +118,7 @@ json TriaxialResult::to_json(bool with_curve) const {
       {"core_seconds", core_seconds},
       {"wall_seconds", wall_seconds},
       {"run_wall_seconds", run_wall_seconds},
+      {"run_core_seconds", run_core_seconds},
       {"steps", steps},
   };
   if (with_curve) {
@@ -177,6 +178,7 @@ TriaxialResult TriaxialResult::from_json(const json& j) {
   r.core_seconds = number(j, "core_seconds");
   r.wall_seconds = number(j, "wall_seconds");
   r.run_wall_seconds = number(j, "run_wall_seconds");
+  r.run_core_seconds = number(j, "run_core_seconds");
   r.steps = j.value("steps", 0LL);
   if (j.contains("curve")) {
     const auto& c = j["curve"];
@@ -230,6 +232,14 @@ void check_triaxial_input(const Particle& particle, const TriaxialProtocol& p) {
     throw InputError("protocol.particles.count",
                      "gives a sample only " + to_message(2.0 * cell.final_apothem_m / length) +
                          " particle lengths wide (need >= 2): use more particles",
+                     std::to_string(p.particles.count));
+  // Each lateral plate must be wider than a grain or two, or single spheres wedge between
+  // plates and a plate's servo loses track (seen with 60 spheres on 12 plates).
+  const double plate_width = 2.0 * cell.final_apothem_m * std::tan(M_PI / cell.plates);
+  if (plate_width < 1.25 * 2.0 * R)
+    throw InputError("protocol.particles.count",
+                     "gives lateral plates only " + to_message(plate_width / (2.0 * R)) +
+                         " sphere diameters wide (need >= 1.25): use more particles or fewer walls.lateral_plates",
                      std::to_string(p.particles.count));
   const double skin = p.numerics.neighbor_skin_fraction * R;
   const double v_limit = skin / (2.0 * dt);

@@ -138,10 +138,11 @@ private:
       std::string word;
       long long n = 0;
       const bool is_run = in >> word && word == "run";
-      const double t0 = wall_seconds();
+      const double t0 = wall_seconds(), c0 = cpu_seconds();
       e_.command(command);
       if (is_run) {
         result_.run_wall_seconds += wall_seconds() - t0;
+        result_.run_core_seconds += cpu_seconds() - c0;
         if (in >> n) steps_ += n;
       }
     }
@@ -169,9 +170,10 @@ private:
     if (deadline_ > 0 && wall_seconds() > deadline_) throw RunFailure{"timed out"};
     init = init || needs_init_;
     needs_init_ = false;
-    const double t0 = wall_seconds();
+    const double t0 = wall_seconds(), c0 = cpu_seconds();
     e_.command("run " + std::to_string(steps) + (init ? " post no" : " pre no post no"));
     result_.run_wall_seconds += wall_seconds() - t0;
+    result_.run_core_seconds += cpu_seconds() - c0;
     steps_ += steps;
   }
 
@@ -312,7 +314,8 @@ private:
       update_compaction(mean_stress());
     }
     update_servos(true);
-    int disagree = 0;
+    int disagree = 0, stalled = 0;
+    double worst_before = 1e300;
     while (true) {
       run(update);
       used += update;
@@ -333,6 +336,17 @@ private:
       if (disagree >= 5)
         throw RejectedPacking{"platen forces disagree in a static sample (top " + fmt(std::round(top_stress())) +
                               " Pa, bottom " + fmt(std::round(bottom_stress())) + " Pa): LIGGGHTS lost contacts of the top platen"};
+      // A static sample whose wall stresses stop approaching the target will not get there
+      // (a wall servo that lost track, seen on very small samples): make a new packing.
+      const double worst = std::max({std::abs(lat), std::abs(top), std::abs(bottom)});
+      const bool stuck = speed < p_.consolidation.speed_tolerance_m_per_s && worst > tol &&
+                         std::abs(worst - worst_before) < 0.1 * tol;
+      stalled = stuck ? stalled + 1 : 0;
+      worst_before = worst;
+      if (stalled >= 20)
+        throw RejectedPacking{"consolidation stalled in a static sample " + fmt(worst) +
+                              " from the target stress (lateral " + fmt(lat) + ", top " + fmt(top) + ", bottom " +
+                              fmt(bottom) + ")"};
       update_servos(true);
       progress("consolidate", 0, std::min(0.99, static_cast<double>(used) / max_steps),
                "lateral " + fmt(std::round(lateral_stress())) + " Pa, axial " + fmt(std::round(top_stress())) +
@@ -593,7 +607,7 @@ TriaxialResult run_in_process(const Particle& particle, const TriaxialProtocol& 
           throw RunFailure{"no clean packing in " + std::to_string(attempt + 1) + " attempts; last: " + r.message};
         if (r.message.rfind("inserted", 0) == 0) {
           insertion_fraction = 0.75 * cell.insertion_fraction;  // a larger cell for the next try
-        } else {
+        } else if (r.message.find("interlocked") != std::string::npos) {
           auto& f0 = attempt_protocol.packing.initial_radius_fraction;
           f0 += 0.5 * (1.0 - f0);
           result.rejected_packings.back() += "; next attempt grows from " + fmt(f0) + " R";

@@ -42,9 +42,14 @@ def main():
         series = []
         for deg in ANGLES_DEG:
             shape = "tri" if deg == 60 else ("rod3" if deg == 180 else f"trimer:{deg}")
-            config = {"shape": shape, "particles": a.particles,
-                      "set": {"contact.tangential_stiffness_ratio": ratio, "loading.final_strain": a.final_strain,
-                              "analysis.hyperbolic_max_strain": a.final_strain}}
+            settings = {"contact.tangential_stiffness_ratio": ratio, "loading.final_strain": a.final_strain,
+                        "analysis.hyperbolic_max_strain": a.final_strain}
+            if ratio == 0.0:
+                # No tangential spring must mean no tangential force: with k_t = 0 LIGGGHTS'
+                # tangential damping escapes the Coulomb cap and acts as a viscous friction
+                # (it made the frictionless lateral plates carry 10 % of the axial load).
+                settings["contact.model_keywords"] = "absolute_damping on tangential_damping off"
+            config = {"shape": shape, "particles": a.particles, "set": settings}
             values, phis, per_estimator = [], [], {}
             for seed in seeds:
                 r = triaxial(config, seed, work, cache, cache_path)

@@ -65,6 +65,7 @@ struct TriaxialResult {
   double core_seconds = 0.0;
   double wall_seconds = 0.0;
   double run_wall_seconds = 0.0;   ///< wall time inside LIGGGHTS' run commands (set-ups included)
+  double run_core_seconds = 0.0;   ///< CPU time inside them: core_seconds - this is granevo's own work
   long long steps = 0;
 
   [[nodiscard]] bool ok() const { return status == "ok"; }
