@@ -88,7 +88,7 @@ def main():
     ax.set_ylabel("Young's modulus (MPa)")
     ax.set_title(f"trimer landscape, {a.particles} clumps, {len(seeds)} packings each (mean +- s.e.)")
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, 0.86), ncol=2, fontsize=9)
     fig.tight_layout()
     os.makedirs(os.path.dirname(a.png), exist_ok=True)
     fig.savefig(a.png, dpi=120)
