@@ -12,6 +12,7 @@ using nlohmann::json;
 
 std::string to_string(ModulusEstimator e) {
   switch (e) {
+    case ModulusEstimator::SmallStrainSlope: return "small-strain-slope";
     case ModulusEstimator::InitialSlope: return "initial-slope";
     case ModulusEstimator::Secant: return "secant";
     case ModulusEstimator::Hyperbolic: return "hyperbolic";
@@ -21,10 +22,12 @@ std::string to_string(ModulusEstimator e) {
 }
 
 ModulusEstimator parse_modulus_estimator(const std::string& name, const std::string& where) {
-  for (auto e : {ModulusEstimator::InitialSlope, ModulusEstimator::Secant, ModulusEstimator::Hyperbolic,
+  for (auto e : {ModulusEstimator::SmallStrainSlope, ModulusEstimator::InitialSlope, ModulusEstimator::Secant,
+                 ModulusEstimator::Hyperbolic,
                  ModulusEstimator::UnloadReload})
     if (to_string(e) == name) return e;
-  throw InputError(where, "must be one of initial-slope, secant, hyperbolic, unload-reload", "'" + name + "'");
+  throw InputError(where, "must be one of small-strain-slope, initial-slope, secant, hyperbolic, unload-reload",
+                   "'" + name + "'");
 }
 
 const std::vector<std::string>& deck_hooks() {
@@ -72,6 +75,14 @@ PropertyValue property_from_json(const json& j, const std::string& where) {
 }
 
 }  // namespace
+
+TriaxialProtocol TriaxialProtocol::fitness() {
+  TriaxialProtocol p;
+  p.loading.final_strain = 0.003;
+  p.analysis.hyperbolic_max_strain = 0.003;
+  p.analysis.secant_strains = {0.001, 0.0025};
+  return p;
+}
 
 double TriaxialProtocol::normal_stiffness_N_per_m() const {
   return contact.normal_stiffness_N_per_m ? *contact.normal_stiffness_N_per_m
@@ -165,7 +176,7 @@ void TriaxialProtocol::validate() const {
 
   require(std::isfinite(servo.stability_fraction) && servo.stability_fraction > 0.0 && servo.stability_fraction <= 1.0,
           p + "servo.stability_fraction", "must be in (0, 1]", servo.stability_fraction);
-  fraction(servo.approach_threshold, p + "servo.approach_threshold", true);
+  fraction(servo.handover_fraction, p + "servo.handover_fraction", true);
   require(servo.update_steps >= 10 && servo.update_steps <= 100000, p + "servo.update_steps",
           "must be in [10, 100000]", servo.update_steps);
 
@@ -193,6 +204,9 @@ void TriaxialProtocol::validate() const {
             "must be < loading.final_strain", loading.unload_reload.at_strain);
   }
 
+  positive(analysis.small_strain_window, p + "analysis.small_strain_window");
+  require(analysis.small_strain_window <= loading.final_strain, p + "analysis.small_strain_window",
+          "must be <= loading.final_strain", analysis.small_strain_window);
   positive(analysis.window_strain, p + "analysis.window_strain");
   require(analysis.window_strain <= loading.final_strain, p + "analysis.window_strain",
           "must be <= loading.final_strain", analysis.window_strain);
@@ -266,7 +280,7 @@ json TriaxialProtocol::to_json() const {
         {"max_attempts", packing.max_attempts}}},
       {"servo",
        {{"stability_fraction", servo.stability_fraction},
-        {"approach_threshold", servo.approach_threshold},
+        {"handover_fraction", servo.handover_fraction},
         {"update_steps", servo.update_steps}}},
       {"consolidation",
        {{"stress_tolerance", consolidation.stress_tolerance},
@@ -285,6 +299,7 @@ json TriaxialProtocol::to_json() const {
           {"amplitude", loading.unload_reload.amplitude}}}}},
       {"analysis",
        {{"estimator", to_string(analysis.estimator)},
+        {"small_strain_window", analysis.small_strain_window},
         {"window_strain", analysis.window_strain},
         {"hyperbolic_max_strain", analysis.hyperbolic_max_strain},
         {"secant_strains", analysis.secant_strains}}},
@@ -354,7 +369,7 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
   });
   r.object("servo", [&](detail::ObjectReader& s) {
     s.read("stability_fraction", p.servo.stability_fraction);
-    s.read("approach_threshold", p.servo.approach_threshold);
+    s.read("handover_fraction", p.servo.handover_fraction);
     s.read("update_steps", p.servo.update_steps);
   });
   r.object("consolidation", [&](detail::ObjectReader& s) {
@@ -379,6 +394,7 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
     std::string estimator = to_string(p.analysis.estimator);
     s.read("estimator", estimator);
     p.analysis.estimator = parse_modulus_estimator(estimator, s.path("estimator"));
+    s.read("small_strain_window", p.analysis.small_strain_window);
     s.read("window_strain", p.analysis.window_strain);
     s.read("hyperbolic_max_strain", p.analysis.hyperbolic_max_strain);
     s.read("secant_strains", p.analysis.secant_strains);
