@@ -116,6 +116,7 @@ void add_evolve_commands(CLI::App& app) {
     const int rc = run_campaign(
         [args] {
           const auto config = campaign::CampaignConfig::from_json(io::read_json(args->config), "");
+          (void)campaign::make_fitness(config, args->out);  // a bad triaxial section fails before the folder exists
           return Campaign::create(config, args->out);
         },
         args->quiet);

@@ -237,6 +237,22 @@ TEST_CASE("campaign configuration errors name the key path and the value", "[uni
   const auto r = testing::run_cli({"evolve", file.string(), "--out", dir.string()});
   CHECK(r.exit_code == 2);
   CHECK(r.err == "granevo: error: budget.max_evaluations: must be >= 0, got -3\n");
+  // A DEM campaign's triaxial section is checked against the protocol before the folder exists.
+  fs::remove_all(dir);
+  json dem = {{"objective", "softest"}, {"n_spheres", 3}, {"budget", {{"max_evaluations", 4}}}};
+  for (const auto& [section, expected] :
+       std::vector<std::pair<json, std::string>>{{{{"particles", {{"count", -5}}}}, "triaxial.particles.count"},
+                                                 {{{"preset", "quick"}}, "triaxial.preset: must be \"fitness\" or \"full\""},
+                                                 {{{"timeout_s", "long"}}, "triaxial.timeout_s: must be a number"},
+                                                 {{{"loading", {{"final_strian", 0.01}}}}, "triaxial.loading.final_strian"}}) {
+    dem["triaxial"] = section;
+    io::write_json(file, dem);
+    const auto d = testing::run_cli({"evolve", file.string(), "--out", dir.string()});
+    INFO(section.dump() << " -> " << d.err);
+    CHECK(d.exit_code == 2);
+    CHECK(d.err.find(expected) != std::string::npos);
+    CHECK_FALSE(fs::exists(dir));
+  }
   fs::remove(file);
   fs::remove_all(dir);
 }

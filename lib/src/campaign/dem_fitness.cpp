@@ -69,9 +69,27 @@ private:
 std::unique_ptr<Fitness> make_dem_fitness(const CampaignConfig& config, const std::filesystem::path& dir) {
 #ifdef GRANEVO_CAMPAIGN_WITH_DEM
   nlohmann::json section = config.triaxial;
-  const double timeout_s = section.value("timeout_s", 0.0);
-  section.erase("timeout_s");
-  auto protocol = dem::TriaxialProtocol::from_json(section, "triaxial");
+  double timeout_s = 0.0;
+  if (section.contains("timeout_s")) {
+    const auto& t = section["timeout_s"];
+    if (!t.is_number() || t.get<double>() < 0)
+      throw InputError("triaxial.timeout_s", "must be a number of seconds >= 0 (0: no limit)", t.dump());
+    timeout_s = t.get<double>();
+    section.erase("timeout_s");
+  }
+  // The settings the user gives go over a preset: "fitness" (the default: the small-strain
+  // protocol that stops at 0.3 % strain, docs/triaxial.md) or "full" (the 4 % test).
+  std::string preset = "fitness";
+  if (section.contains("preset")) {
+    const auto& v = section["preset"];
+    if (!v.is_string() || (v != "fitness" && v != "full"))
+      throw InputError("triaxial.preset", "must be \"fitness\" or \"full\"", v.dump());
+    preset = v.get<std::string>();
+    section.erase("preset");
+  }
+  nlohmann::json j = (preset == "fitness" ? dem::TriaxialProtocol::fitness() : dem::TriaxialProtocol()).to_json();
+  j.merge_patch(section);
+  auto protocol = dem::TriaxialProtocol::from_json(j, "triaxial");
   return std::make_unique<DemFitness>(std::move(protocol), dir / "runs", timeout_s);
 #else
   (void)dir;

@@ -112,8 +112,8 @@ double TriaxialProtocol::inertial_number() const {
          std::sqrt(particles.density_kg_per_m3 / loading.confining_pressure_Pa);
 }
 
-void TriaxialProtocol::validate() const {
-  const std::string p = "protocol.";
+void TriaxialProtocol::validate(const std::string& where) const {
+  const std::string p = where.empty() ? std::string() : where + ".";
   require(particles.count >= 1 && particles.count <= 1000000, p + "particles.count", "must be in [1, 1000000]",
           particles.count);
   positive(particles.sphere_radius_m, p + "particles.sphere_radius_m");
@@ -419,7 +419,7 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
     }
   });
   r.finish();
-  p.validate();
+  p.validate(where);
   return p;
 }
 

@@ -190,8 +190,9 @@ struct TriaxialProtocol {
   /// test (docs/triaxial.md, "precision per cost").
   [[nodiscard]] static TriaxialProtocol fitness();
 
-  /// Throws InputError naming the key path ("loading.final_strain: must be > 0, got -1").
-  void validate() const;
+  /// Throws InputError naming the key path under `where` ("protocol.loading.final_strain:
+  /// must be > 0, got -1").
+  void validate(const std::string& where = "protocol") const;
 
   [[nodiscard]] nlohmann::json to_json() const;
   /// Reads a (possibly partial) protocol over the defaults; unknown keys and wrong types are
