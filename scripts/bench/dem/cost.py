@@ -42,9 +42,9 @@ def main():
     cache_path = os.path.join(work, "runs.jsonl")
     cache = load_cache(cache_path)
     report = {"provenance": provenance(), "benchmark": "dem cost per evaluation", "shape": a.shape, "rows": []}
-    for pname, overrides in PROTOCOLS.items():
+    for pname, protocol in PROTOCOLS.items():
         for n in [int(x) for x in a.sizes.split(",")]:
-            overrides = dict(overrides)
+            overrides = dict(protocol)
             fitness = overrides.pop("fitness", False)
             config = {"shape": a.shape, "particles": n, "set": overrides}
             if fitness:
