@@ -54,12 +54,14 @@ def main():
     else:
         fig, ax = plt.subplots(figsize=(7, 4.2))
     xs = [r["evaluation"] for r in ok]
-    ys = [r["quantity"] for r in ok]
-    es = [r.get("quantity_stderr") or 0.0 for r in ok]
+    # Quantities are SI in the ledger; plots use the unit of the label (e.g. Pa -> MPa).
+    display = header.get("display_scale", 1.0) or 1.0
+    ys = [r["quantity"] * display for r in ok]
+    es = [(r.get("quantity_stderr") or 0.0) * display for r in ok]
     ax.errorbar(xs, ys, yerr=es, fmt="o", ms=3, alpha=0.5, lw=0.8, label="evaluations (+- standard error)")
     best, best_x, best_y = None, [], []
     for r in sorted(ok, key=lambda r: r["evaluation"]):
-        q = r["quantity"]
+        q = r["quantity"] * display
         better = best is None or (q < best if sense == "minimise" else q > best)
         if better:
             best = q
@@ -72,7 +74,7 @@ def main():
         ax.plot([], [], color="0.7", ls=":", label=f"failed evaluations ({len(failed)})")
     if known is not None:
         scale = abs(known) if known != 0 else 1.0
-        err = [max(abs(y - known) / scale, 1e-16) for y in best_y]
+        err = [max(abs(y / display - known) / scale, 1e-16) for y in best_y]
         ax_err.semilogy(best_x, err, color="C3")
         ax_err.axhline(1e-10, color="0.5", ls="--", lw=0.8)
         ax_err.set_ylabel("relative error of best\n(known optimum %.10g)" % known)

@@ -17,6 +17,11 @@ using nlohmann::json;
 
 namespace {
 
+double median_of_sorted(const std::vector<double>& v) {
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
 std::string quote(const std::string& s) {
   std::string q = "'";
   for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
@@ -130,24 +135,36 @@ std::string write_report(const fs::path& dir, bool plots) {
   }
 
   md << "## Convergence\n\n![convergence](convergence.png)\n\n";
-  md << "| generation | candidates | best in generation | median | best so far |\n|---|---|---|---|---|\n";
+  // Where the population is, not only its luckiest member: with a noisy fitness the median
+  // shape of a generation shows the drift (trimers: the bond angle; otherwise the aspect ratio).
+  const bool trimer = config.value("n_spheres", 0) == 3;
+  const char* shape_key = trimer ? "bond_angle_rad" : "aspect_ratio";
+  const double shape_scale = trimer ? 180 / M_PI : 1.0;
+  md << "| generation | candidates | best in generation | median | best so far | median "
+     << (trimer ? "bond angle (deg)" : "aspect ratio") << " |\n|---|---|---|---|---|---|\n";
   double best_so_far = NAN;
   for (const auto& [g, rs] : by_generation) {
-    std::vector<double> values;
+    std::vector<double> values, shapes;
     const json* gen_best = nullptr;
-    for (const json* r : rs)
+    for (const json* r : rs) {
+      const json& d = (*r)["descriptors"];
+      if (d.is_object() && d.contains(shape_key) && d[shape_key].is_number())
+        shapes.push_back(d[shape_key].get<double>() * shape_scale);
       if ((*r)["status"] == "ok") {
         values.push_back((*r)["quantity"].get<double>());
         if (!gen_best || (*r)["fitness"].get<double>() < (*gen_best)["fitness"].get<double>()) gen_best = r;
       }
+    }
     std::sort(values.begin(), values.end());
+    std::sort(shapes.begin(), shapes.end());
     if (gen_best) {
       const double v = (*gen_best)["quantity"].get<double>();
       if (std::isnan(best_so_far) || (maximise ? v > best_so_far : v < best_so_far)) best_so_far = v;
     }
     md << "| " << g << " | " << rs.size() << " | " << (gen_best ? q(*gen_best) : "-") << " | "
-       << (values.empty() ? "-" : fmt(values[values.size() / 2] * scale, 5) + unit) << " | "
-       << (std::isnan(best_so_far) ? "-" : fmt(best_so_far * scale, 5) + unit) << " |\n";
+       << (values.empty() ? "-" : fmt(median_of_sorted(values) * scale, 5) + unit) << " | "
+       << (std::isnan(best_so_far) ? "-" : fmt(best_so_far * scale, 5) + unit) << " | "
+       << (shapes.empty() ? "-" : fmt(median_of_sorted(shapes), 4)) << " |\n";
   }
   md << "\n## Fitness landscape seen so far\n\n![landscape](landscape.png)\n\n";
   if (!plot_note.empty()) md << "_" << plot_note << "_\n\n";
