@@ -41,15 +41,17 @@ campaign::CampaignCallbacks progress_printer(bool quiet) {
   return callbacks;
 }
 
-void print_summary(const campaign::CampaignSummary& s, bool tty_line_open) {
+void print_summary(const campaign::CampaignSummary& s, const campaign::Objective& objective, bool tty_line_open) {
   if (tty_line_open) std::cerr << '\n';
   std::cout << "campaign " << s.directory.string() << ": " << s.termination << "\n"
             << "  evaluations: " << s.evaluations << " (" << s.evaluated_now << " now, " << s.failed << " failed), "
             << s.generations << " generations, " << s.core_hours << " core-hours\n";
   if (!s.best_id.empty()) {
-    std::cout << "  best: " << s.best_quantity;
-    if (s.best_stderr > 0) std::cout << " +- " << s.best_stderr;
-    std::cout << " (" << s.best_id << ")\n";
+    // In the unit of the objective's label (MPa for the DEM modulus), as in the progress line.
+    const std::string unit = objective.dem ? " MPa" : "";
+    std::cout << "  best: " << s.best_quantity * objective.display_scale;
+    if (s.best_stderr > 0) std::cout << " +- " << s.best_stderr * objective.display_scale;
+    std::cout << unit << " (" << s.best_id << ")\n";
   }
   std::cout << "  report: " << (s.directory / "report.md").string() << "\n  best:   "
             << (s.directory / "best.json").string() << "\n";
@@ -62,7 +64,8 @@ int run_campaign(const std::function<Campaign()>& open, bool quiet) {
     Campaign c = open();
     const auto fitness = campaign::make_fitness(c.config(), c.directory());
     campaign::SerialEvaluator serial;
-    print_summary(c.run(serial, *fitness, progress_printer(quiet)), !quiet && ::isatty(STDERR_FILENO));
+    print_summary(c.run(serial, *fitness, progress_printer(quiet)), c.config().objective(),
+                  !quiet && ::isatty(STDERR_FILENO));
     return 0;
   }
   campaign::mpi::Session session;
@@ -100,7 +103,7 @@ int run_campaign(const std::function<Campaign()>& open, bool quiet) {
     throw;
   }
   evaluator.shutdown();
-  print_summary(summary, !quiet && ::isatty(STDERR_FILENO));
+  print_summary(summary, c->config().objective(), !quiet && ::isatty(STDERR_FILENO));
   return 0;
 }
 

@@ -194,7 +194,10 @@ void write_best(const fs::path& dir, const CampaignConfig& config, const json& b
             {"generation", best["generation"]},
             {"evaluation", best["evaluation"]}};
   const auto s = optimizer.summary();
-  j["optimizer_mean_angles"] = std::vector<double>(s.mean.data(), s.mean.data() + s.mean.size());
+  const std::vector<double> mean(s.mean.data(), s.mean.data() + s.mean.size());
+  j["optimizer_mean_angles"] = mean;
+  j["optimizer_mean_descriptors"] =
+      io::descriptors_to_json(geometry::describe(geometry::build_cluster(geometry::Blueprint::from_angles(mean), 0.5)));
   j["note"] = objective.dem ? "With a noisy fitness the best single evaluation is optimistically biased; "
                               "optimizer_mean_angles is the search distribution's centre."
                             : "";

@@ -124,6 +124,16 @@ std::string write_report(const fs::path& dir, bool plots) {
     if (d["bond_angle_rad"].is_number())
       md << ", bond angle " << fmt(d["bond_angle_rad"].get<double>() * 180 / M_PI) << " deg (paper's theta = "
          << fmt(d["bond_angle_rad"].get<double>() / 2) << " rad; 0.524 triangle, 1.571 rod)";
+    // With noise the search distribution's centre is the better estimate of the answer.
+    if (fs::exists(dir / "best.json")) {
+      const json b = io::read_json(dir / "best.json");
+      if (b.contains("optimizer_mean_descriptors")) {
+        const json& m = b["optimizer_mean_descriptors"];
+        md << "\n- the search distribution's centre (`optimizer_mean_angles` in `best.json`): aspect ratio "
+           << fmt(m["aspect_ratio"].get<double>()) << ", " << m["contacts"].get<int>() << " contacts";
+        if (m["bond_angle_rad"].is_number()) md << ", bond angle " << fmt(m["bond_angle_rad"].get<double>() * 180 / M_PI) << " deg";
+      }
+    }
     md << "\n- shape files: `best.json`, `best.stl` (mm, for 3-D printing), `best.vtk` (ParaView); "
           "every generation's best in `shapes/`\n\n";
     if (dem)
