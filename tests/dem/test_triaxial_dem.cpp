@@ -32,6 +32,38 @@ TEST_CASE("consolidation reaches the confining stress within 2 % at 40, 85 and 1
   }
 }
 
+TEST_CASE("consolidation copes with contacts stiffer than the servo gain assumes", "[dem]") {
+  // Hertzian contacts matched to the linear stiffness at 30 kPa, confined at 200 kPa: the
+  // contacts are ~2.4x stiffer (and more damped) than the servo admittance assumes. Before
+  // the gain adapted, this packing stalled static 6-27 % below the lateral target in every
+  // attempt; now consolidation halves the gain and reaches the target.
+  TriaxialProtocol p = quick_protocol(64, 0.001);
+  nlohmann::json j = p.to_json();
+  j["contact"]["normal_model"] = "hertz/stiffness";
+  j["contact"]["model_keywords"] = "tangential_damping on";
+  const auto per_class = [](double grain, double wall) {
+    return nlohmann::json{{"grain", grain}, {"lateral_wall", wall}, {"platen", wall}};
+  };
+  j["contact"]["properties"] = {{"kn", per_class(37656611462.60656, 26627245321.716175)},
+                                {"kt", per_class(7531322292.521313, 5325449064.343236)},
+                                {"gamman", per_class(393121188.1247229, 69494664.48777601)},
+                                {"gammat", per_class(393121188.1247229, 69494664.48777601)}};
+  j["numerics"]["timestep_fraction"] = 0.06502351153592346;
+  j["loading"]["confining_pressure_Pa"] = 200e3;
+  j["loading"]["strain_rate_per_s"] = 2.0;
+  p = TriaxialProtocol::from_json(j);
+  RunOptions o;
+  o.run_dir = dem_run_dir("stiff_hertz");
+  const TriaxialResult r = run_triaxial(Particle::from_shape("tri"), p, 2533427548ULL, o);
+  INFO(r.message);
+  REQUIRE(r.ok());
+  CHECK(r.servo_gain_scale < 1.0);  // the adaptation was needed, and it is reported
+  CHECK(std::abs(r.confining_pressure_measured_Pa / 200e3 - 1) < 0.02);
+  CHECK(r.consolidation_stress_error < 0.02);
+  CHECK(r.youngs_modulus_Pa > 1e6);
+  CHECK(r.youngs_modulus_Pa < 1e9);
+}
+
 TEST_CASE("a triangle-trimer packing is free of interlocked clumps", "[dem]") {
   TriaxialProtocol p = quick_protocol(200, 0.001);
   RunOptions o;

@@ -218,14 +218,14 @@ private:
   void update_servos(bool top) {
     for (int i = 0; i < n_; ++i) {
       const double target = p0_ * area_[i];
-      const double kp = servo_admittance(p_, area_[i]) * target / lateral_vmax_;
+      const double kp = servo_gain_scale_ * servo_admittance(p_, area_[i]) * target / lateral_vmax_;
       const std::string id = "side" + std::to_string(i);
       e_.command("fix_modify " + id + " servo/target_val " + fmt(target));
       e_.command("fix_modify " + id + " servo/ctrlParam " + fmt(kp) + " 0 0");
     }
     if (top) {
       const double target = p0_ * section_;
-      const double kp = servo_admittance(p_, section_) * target / top_vmax_;
+      const double kp = servo_gain_scale_ * servo_admittance(p_, section_) * target / top_vmax_;
       e_.command("fix_modify top servo/target_val " + fmt(target));
       e_.command("fix_modify top servo/ctrlParam " + fmt(kp) + " 0 0");
     }
@@ -343,6 +343,14 @@ private:
                          std::abs(worst - worst_before) < 0.1 * tol;
       stalled = stuck ? stalled + 1 : 0;
       worst_before = worst;
+      // The admittance assumes the linear contact's stiffness and damping; stiffer contacts
+      // (Hertz at high pressure) make the walls chatter in place at that gain. Halve it, up
+      // to 1/16, before giving the packing up.
+      if (stalled >= 10 && servo_gain_scale_ > 1.0 / 16) {
+        servo_gain_scale_ *= 0.5;
+        stalled = 0;
+        result_.servo_gain_scale = servo_gain_scale_;
+      }
       if (stalled >= 20)
         throw RejectedPacking{"consolidation stalled in a static sample " + fmt(worst) +
                               " from the target stress (lateral " + fmt(lat) + ", top " + fmt(top) + ", bottom " +
@@ -489,6 +497,8 @@ private:
   bool needs_init_ = true;
   double z_top_ = 0, height_ = 0, f_top_ = 0, f_bottom_ = 0, section_ = 0;
   double dt_ = 0, p0_ = 0, total_mass_ = 0, lateral_vmax_ = 0, top_vmax_ = 0;
+  // Multiplies the servo admittance; halved when a static sample stops approaching its target.
+  double servo_gain_scale_ = 1.0;
   long long steps_ = 0, start_step_ = 0;
   double z0_ = 0, h0_ = 0, a0_ = 0;
   int sample_steps_ = 1;
