@@ -15,5 +15,9 @@ void add_shape_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_evolve_commands(CLI::App& app);  // evolve, resume, report
 void add_triaxial_command(CLI::App& app);
+void add_compare_command(CLI::App& app);    // model versus measurement
+void add_diagnose_command(CLI::App& app);
+void add_calibrate_command(CLI::App& app);
+void add_synthesize_command(CLI::App& app);
 
 }  // namespace granevo::driver

@@ -17,6 +17,10 @@ int main(int argc, char** argv) {
   granevo::driver::add_evolve_commands(app);
 #ifdef GRANEVO_WITH_DEM
   granevo::driver::add_triaxial_command(app);
+  granevo::driver::add_compare_command(app);
+  granevo::driver::add_diagnose_command(app);
+  granevo::driver::add_calibrate_command(app);
+  granevo::driver::add_synthesize_command(app);
 #endif
   if (argc > 1 && argv[1][0] != '-') {
     bool known = false;

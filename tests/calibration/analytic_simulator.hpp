@@ -27,7 +27,7 @@ using namespace granevo::calibration;
 
 inline EffectParameter param(const std::string& name, double def, double lo, double hi,
                              ParameterScale scale = ParameterScale::Linear) {
-  return {name, "1", "", def, lo, hi, scale};
+  return {name, "1", "", def, lo, hi, scale, ""};
 }
 
 inline std::vector<EffectDescription> analytic_effects() {

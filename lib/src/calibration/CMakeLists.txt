@@ -1,4 +1,10 @@
 granevo_add_module(calibration
   SOURCES stats.cpp curve.cpp dataset.cpp comparison.cpp locate.cpp effect.cpp selection.cpp simulator.cpp
-          diagnosis.cpp
-  PUBLIC_DEPS granevo::geometry granevo::io nlohmann_json::nlohmann_json Eigen3::Eigen)
+          diagnosis.cpp expression.cpp effect_fragment.cpp minimiser.cpp report.cpp synthetic.cpp
+  PUBLIC_DEPS granevo::geometry granevo::io granevo::opt nlohmann_json::nlohmann_json Eigen3::Eigen)
+# The LIGGGHTS-backed simulator needs the DEM module (built with GRANEVO_WITH_LIGGGHTS).
+if(TARGET granevo_dem)
+  target_sources(granevo_calibration PRIVATE liggghts_simulator.cpp)
+  target_link_libraries(granevo_calibration PUBLIC granevo::dem)
+  target_compile_definitions(granevo_calibration PUBLIC GRANEVO_CALIBRATION_WITH_DEM=1)
+endif()

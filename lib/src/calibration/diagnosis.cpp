@@ -73,6 +73,7 @@ std::vector<double> CalibrationObjective::evaluate(const std::vector<std::vector
     step.best_stress_rmse_rel = best_.ok ? best_.comparison.stress_rmse_rel : kInf;
     out.push_back(step.misfit);
     history_.push_back(std::move(step));
+    if (on_step_) on_step_(history_.back());
   }
   return out;
 }
@@ -102,6 +103,11 @@ CalibrationResult calibrate(ExperimentSimulator& simulator, const Dataset& datas
   EvaluationOptions evaluation = options.evaluation;
   if (options.noise_from_base) evaluation.reference_noise = std::make_shared<const NoiseModel>(r.before.comparison.noise);
   CalibrationObjective objective(simulator, dataset, base, effects, evaluation);
+  if (options.on_step) {
+    std::string names;
+    for (const auto& e : effects) names += (names.empty() ? "" : "+") + e.name;
+    objective.set_on_step([&options, names](const CalibrationStep& s) { options.on_step(names, s); });
+  }
   const int budget = options.budget;
   if (objective.space().dimension() == 0) {
     (void)objective.evaluate({{}});  // a switch without parameters: evaluated once
@@ -151,7 +157,9 @@ Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const
   d.failures = locate_failures(d.baseline.comparison, experiment_features(dataset), options.locate);
   const FitSummary before = summarize(d.baseline.comparison);
   std::vector<CandidateFit> fits;
+  int index = 0;
   for (const auto& effect : candidates) {
+    if (options.on_candidate) options.on_candidate(effect.name, ++index, static_cast<int>(candidates.size()));
     CandidateFit fit;
     fit.effect = effect.name;
     fit.n_parameters = static_cast<int>(effect.parameters.size());

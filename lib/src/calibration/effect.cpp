@@ -4,6 +4,7 @@
 #include <cmath>
 #include <set>
 
+#include "granevo/calibration/effect_fragment.hpp"
 #include "granevo/io/files.hpp"
 
 namespace granevo::calibration {
@@ -15,7 +16,8 @@ namespace {
 
 const std::vector<std::string> kEffectKeys = {"name", "description", "fragment", "touches",
                                               "signatures", "parameters", "notes"};
-const std::vector<std::string> kParameterKeys = {"name", "unit", "description", "default", "lower", "upper", "scale"};
+const std::vector<std::string> kParameterKeys = {"name",  "unit",  "description", "default",
+                                                 "lower", "upper", "scale",       "default_from"};
 
 std::string join(const std::vector<std::string>& items) {
   std::string out;
@@ -187,6 +189,11 @@ EffectDescription parse_effect(const json& j, const std::string& display, std::v
       if (*s == "log") x.scale = ParameterScale::Log;
       else if (*s != "lin") check.problem(where + "scale", "must be \"lin\" or \"log\"", &p.at("scale"));
     }
+    if (auto from = check.string(p, where, "default_from", false)) {
+      if (!protocol_key(*from))
+        check.problem(where + "default_from", "must be a dotted protocol key such as contact.friction", &p.at("default_from"));
+      x.default_from = *from;
+    }
     const auto def = check.number(p, where, "default");
     const auto lo = check.number(p, where, "lower");
     const auto hi = check.number(p, where, "upper");
@@ -224,9 +231,15 @@ EffectDescription load_effect(const fs::path& path, bool check_fragment) {
     problems.push_back(path.string() + ": name: must equal the file name '" + path.stem().string() + "', got \"" +
                        e.name + "\"");
   const fs::path fragment(e.fragment);
-  if (check_fragment && !e.fragment.empty() && !fragment.has_parent_path() && !fragment.is_absolute() &&
-      !fs::is_regular_file(e.fragment_path()))
-    problems.push_back(path.string() + ": fragment: " + e.fragment_path().string() + " does not exist");
+  if (check_fragment && !e.fragment.empty() && !fragment.has_parent_path() && !fragment.is_absolute()) {
+    if (!fs::is_regular_file(e.fragment_path())) {
+      problems.push_back(path.string() + ": fragment: " + e.fragment_path().string() + " does not exist");
+    } else {
+      // The fragment's own syntax, and its agreement with the description (touches, parameters).
+      const EffectFragment f = parse_fragment(io::read_text(e.fragment_path()), e.fragment_path().string(), problems);
+      calibration::check_fragment(e, f, problems);
+    }
+  }
   if (!problems.empty()) throw EffectError(std::move(problems));
   return e;
 }
@@ -237,6 +250,7 @@ json to_json(const EffectDescription& e) {
     json pj = {{"name", p.name},   {"unit", p.unit},   {"default", p.default_value},
                {"lower", p.lower}, {"upper", p.upper}, {"scale", p.scale == ParameterScale::Log ? "log" : "lin"}};
     if (!p.description.empty()) pj["description"] = p.description;
+    if (!p.default_from.empty()) pj["default_from"] = p.default_from;
     params.push_back(pj);
   }
   json j = {{"name", e.name},

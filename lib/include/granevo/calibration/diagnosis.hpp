@@ -64,6 +64,8 @@ public:
   [[nodiscard]] ModelSpec model_at_values(const std::vector<double>& values) const;
   [[nodiscard]] std::vector<double> evaluate(const std::vector<std::vector<double>>& xs);
   [[nodiscard]] BatchObjective as_batch();
+  /// Called after every evaluation (progress displays).
+  void set_on_step(std::function<void(const CalibrationStep&)> on_step) { on_step_ = std::move(on_step); }
 
   [[nodiscard]] const std::vector<CalibrationStep>& history() const { return history_; }
   [[nodiscard]] bool has_best() const { return best_.ok; }
@@ -80,6 +82,7 @@ private:
   int batches_ = 0;
   ModelEvaluation best_;
   std::vector<double> best_values_;
+  std::function<void(const CalibrationStep&)> on_step_;
 };
 
 struct CalibrationResult {
@@ -102,6 +105,9 @@ struct CalibrationOptions {
   /// Judge every candidate against the base model's noise model (its seed covariance), so
   /// that a candidate cannot lower its misfit by changing the noise rather than the means.
   bool noise_from_base = true;
+  /// Called after every objective evaluation with the calibrated effects ("a+b") and the step
+  /// (progress displays).
+  std::function<void(const std::string& effects, const CalibrationStep& step)> on_step;
   void validate() const;
 };
 
@@ -118,6 +124,8 @@ struct DiagnosisOptions {
   CalibrationOptions calibration;  ///< per candidate
   SelectionOptions selection;
   LocateOptions locate;
+  /// Called before each candidate is calibrated (index 1-based).
+  std::function<void(const std::string& effect, int index, int total)> on_candidate;
   void validate() const;
 };
 

@@ -28,6 +28,11 @@ struct EffectParameter {
   double lower = 0.0;
   double upper = 0.0;
   ParameterScale scale = ParameterScale::Linear;
+  /// A protocol key ("contact.friction") whose value in the model's protocol is the "off"
+  /// value: an effect that re-sets a protocol quantity is off at the protocol's own value
+  /// (bind_protocol_defaults in effect_fragment.hpp). `default_value` is then the value for
+  /// the DEM module's stock protocol.
+  std::string default_from;
 };
 
 /// Observable signatures an effect is expected to leave; they decide which measurement is

@@ -1,0 +1,74 @@
+#pragma once
+// What `granevo compare`, `diagnose` and `calibrate` share: their common options, loading
+// the dataset, the effect library and the model (each bad input one clear error), the
+// LIGGGHTS simulator with progress lines, and the plots.
+#include <CLI/CLI.hpp>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "granevo/calibration/dataset.hpp"
+#include "granevo/calibration/diagnosis.hpp"
+#include "granevo/calibration/effect.hpp"
+#include "granevo/calibration/liggghts_simulator.hpp"
+#include "granevo/calibration/minimiser.hpp"
+
+namespace granevo::driver {
+
+struct CalibrationArgs {
+  std::string dataset;
+  std::string model;
+  std::string out;
+  int seeds = 4;
+  std::uint64_t seed = 1;
+  int jobs = 2;
+  std::vector<std::string> effects_dirs;
+  double measured_sample_factor = 1.0;
+  double timeout = 1800.0;
+  bool keep_runs = false;
+  bool no_plot = false;
+  bool quiet = false;
+  bool verbose = false;
+  // diagnose / calibrate
+  std::vector<std::string> candidates;
+  std::vector<std::string> add;
+  int budget = 8;
+  std::string minimiser = "auto";
+  std::string criterion = "bic";
+};
+
+/// --model, --out, --seeds, --seed, --jobs, --effects, --measured-sample-factor, --timeout,
+/// --keep-runs, --no-plot, --quiet, --verbose and the DATASET argument.
+void add_common_options(CLI::App* cmd, CalibrationArgs& a);
+
+/// Everything a command needs, loaded and checked.
+struct CalibrationSession {
+  std::filesystem::path out;
+  calibration::Dataset dataset;
+  calibration::EffectLibrary library;        ///< built-ins + --effects folders
+  calibration::EffectLibrary bound_library;  ///< defaults bound to the model's protocol
+  calibration::ModelSpec model;              ///< completed
+  std::vector<std::uint64_t> seeds;
+  std::unique_ptr<calibration::LiggghtsSimulator> simulator;
+  calibration::EvaluationOptions evaluation;
+};
+
+/// Loads and checks every input (throws InputError / DatasetError naming the problem) and
+/// checks that every experiment can be run under the model. `tag` prefixes progress lines.
+[[nodiscard]] CalibrationSession open_session(const CalibrationArgs& a, const std::string& tag);
+
+/// Progress line on stderr unless quiet: "[tag] text".
+void progress(const CalibrationArgs& a, const std::string& tag, const std::string& text);
+
+/// Runs scripts/plot/calibration.py KIND INPUT OUTPUT (Debian /usr/bin/python3 + matplotlib);
+/// returns "" or a warning.
+[[nodiscard]] std::string plot(const std::string& kind, const std::filesystem::path& input, const std::filesystem::path& output);
+
+[[nodiscard]] calibration::Minimiser make_cli_minimiser(const CalibrationArgs& a);
+
+/// "12.3 %"
+[[nodiscard]] std::string percent(double v);
+
+}  // namespace granevo::driver

@@ -1,0 +1,125 @@
+#pragma once
+/// The ExperimentSimulator on granevo's DEM engine: every experiment (shape, confining
+/// pressure, particle count, strain rate) is run as a triaxial test by LIGGGHTS in worker
+/// processes (dem::run_triaxial, isolated), with the model's protocol and its effects applied
+/// (protocol changes and deck fragments, parameter values substituted). Runs are
+/// deterministic per seed, cached by (protocol, particle, seed), and spread over `jobs`
+/// concurrent workers. Built only with GRANEVO_WITH_LIGGGHTS.
+///   LiggghtsSimulator sim(EffectLibrary::load({builtin_effects_folder()}), {.work_dir = "out/runs"});
+///   ModelEvaluation ev = evaluate_model(sim, dataset, model, {.seeds = {1, 2, 3, 4}});
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "granevo/calibration/effect.hpp"
+#include "granevo/calibration/simulator.hpp"
+#include "granevo/dem/particle.hpp"
+#include "granevo/dem/protocol.hpp"
+
+namespace granevo::calibration {
+
+/// liggghts_templates/effects, found with io::data_path ($GRANEVO_DATA_DIR, the installed
+/// share/granevo, the source tree). Throws io::IoError when it is nowhere.
+[[nodiscard]] std::filesystem::path builtin_effects_folder();
+
+/// The built-in effects plus every folder in `user_folders` (later folders may not redefine
+/// a name: EffectLibrary::load reports it).
+[[nodiscard]] EffectLibrary load_effect_library(const std::vector<std::filesystem::path>& user_folders = {});
+
+/// One finished triaxial run, for progress displays.
+struct RunReport {
+  std::string experiment;
+  std::uint64_t seed = 0;
+  bool ok = false;
+  bool cached = false;
+  std::string message;
+  double core_seconds = 0.0;
+  double wall_seconds = 0.0;
+  int done = 0;   ///< runs finished in the current simulate / simulate_all call
+  int total = 0;  ///< runs in that call
+};
+
+struct LiggghtsSimulatorOptions {
+  /// Run folders go under work_dir / EXPERIMENT / MODEL-HASH / seed_N (created).
+  std::filesystem::path work_dir;
+  /// Concurrent worker processes (this machine has 2 cores).
+  int jobs = 2;
+  /// Keep the folders of successful runs (deck, log, curve, packing.vtk); failed runs are
+  /// always kept for inspection.
+  bool keep_runs = false;
+  /// Wall-clock limit per run; 0 = none.
+  double timeout_s = 1800.0;
+  /// The compression goes this much past the experiment's last measured strain
+  /// (relative), at least two samples of the protocol.
+  double strain_margin = 0.02;
+  /// Reuse the curve of a (protocol, particle, seed) already run in this simulator.
+  bool cache = true;
+  /// The granevo-dem-worker executable (empty: dem's default search).
+  std::filesystem::path worker;
+  std::function<void(const RunReport&)> on_run;
+  void validate() const;
+};
+
+class LiggghtsSimulator final : public ExperimentSimulator {
+public:
+  /// `library` must hold every effect the models name (bind_protocol_defaults is applied
+  /// per model). Throws InputError for invalid options.
+  LiggghtsSimulator(EffectLibrary library, LiggghtsSimulatorOptions options);
+
+  [[nodiscard]] Simulation simulate(const Experiment& experiment, const ModelSpec& model,
+                                    const std::vector<std::uint64_t>& seeds) override;
+  /// All experiments x seeds in one pool of `jobs` workers.
+  [[nodiscard]] std::vector<Simulation> simulate_all(const Dataset& dataset, const ModelSpec& model,
+                                                     const std::vector<std::uint64_t>& seeds) override;
+
+  /// The protocol that simulates `experiment` under `model`: model.protocol, the experiment's
+  /// settings (particles.count, particles.sphere_radius_m, loading.confining_pressure_Pa,
+  /// loading.strain_rate_per_s, loading.final_strain), then every effect that is not off,
+  /// in order. Throws InputError naming the model key or the effect and fragment line.
+  [[nodiscard]] dem::TriaxialProtocol protocol_for(const Experiment& experiment, const ModelSpec& model) const;
+  [[nodiscard]] static dem::Particle particle_for(const Experiment& experiment);
+
+  [[nodiscard]] const EffectLibrary& library() const { return library_; }
+  [[nodiscard]] const LiggghtsSimulatorOptions& options() const { return options_; }
+
+  /// Totals since construction.
+  struct Counters {
+    long runs = 0;          ///< engine runs started
+    long cache_hits = 0;
+    long failures = 0;
+    double core_seconds = 0.0;  ///< of the engine runs (CPU time of the workers)
+  };
+  [[nodiscard]] Counters counters() const;
+
+private:
+  struct Job {
+    std::size_t experiment = 0;
+    std::size_t replicate = 0;
+    std::uint64_t seed = 0;
+  };
+  struct Outcome {
+    bool ok = false;
+    Curve curve;
+    std::string message;
+    double core_seconds = 0.0;
+  };
+  std::vector<Simulation> run_jobs(const std::vector<const Experiment*>& experiments, const ModelSpec& model,
+                                   const std::vector<std::uint64_t>& seeds);
+
+  EffectLibrary library_;
+  LiggghtsSimulatorOptions options_;
+  mutable std::mutex mutex_;
+  std::map<std::string, Outcome> cache_;  ///< successful runs by key
+  Counters counters_;
+};
+
+/// The loading branch of a DEM curve as a calibration Curve: samples of phase Loading with
+/// strictly increasing strain (total axial stress, volumetric strain compaction positive).
+[[nodiscard]] Curve loading_curve(const std::vector<double>& axial_strain, const std::vector<double>& axial_stress_Pa,
+                                  const std::vector<double>& volumetric_strain, const std::vector<int>& phase);
+
+}  // namespace granevo::calibration

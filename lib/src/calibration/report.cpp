@@ -1,0 +1,326 @@
+#include "granevo/calibration/report.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <sstream>
+
+#include "granevo/calibration/selection.hpp"
+
+namespace granevo::calibration {
+
+using nlohmann::json;
+
+namespace {
+
+std::string fmt(double v, int digits = 3) {
+  if (!std::isfinite(v)) return "-";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
+  return buf;
+}
+
+std::string pct(double v, int decimals = 1) {
+  if (!std::isfinite(v)) return "-";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f %%", decimals, 100.0 * v);
+  return buf;
+}
+
+std::string signed_pct(const std::optional<double>& v) {
+  if (!v || !std::isfinite(*v)) return "-";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%+.1f %%", 100.0 * *v);
+  return buf;
+}
+
+std::string kpa(double v) { return fmt(v / 1e3, 4) + " kPa"; }
+
+json opt(const std::optional<double>& v) { return v && std::isfinite(*v) ? json(*v) : json(nullptr); }
+
+std::string values_text(const std::map<std::string, double>& parameters) {
+  std::string s;
+  for (const auto& [k, v] : parameters) s += (s.empty() ? "" : ", ") + k + " = " + fmt(v, 4);
+  return s;
+}
+
+// Per experiment: the fit in one phrase.
+std::string fit_phrase(const Misfit& m) {
+  if (!m.noise_known) return "noise unknown";
+  return m.p_value >= 0.01 ? "within noise" : "beyond noise";
+}
+
+std::string failures_section(const FailureReport& f, const DatasetComparison& c) {
+  std::ostringstream out;
+  out << "## Where the model fails\n\n";
+  if (!f.experiments.empty()) {
+    out << "Experiments, worst first (stress error relative to the RMS measured deviator; chi2 per misfit bin ~1 "
+           "means within the seed and measurement noise):\n\n";
+    int rank = 0;
+    for (const auto& e : f.experiments) {
+      out << ++rank << ". " << e.id << ": " << pct(e.stress_rmse_rel) << ", chi2/bin " << fmt(e.chi2_per_bin) << ", p = "
+          << fmt(e.p_value, 2) << (e.p_value < 0.01 ? " (beyond noise)" : " (within noise)") << "\n";
+    }
+    out << "\n";
+  }
+  if (!f.regimes.empty()) {
+    out << "Regimes (experiment x strain window), worst first:\n\n| rank | experiment | window | stress error | bias |\n|---|---|---|---|---|\n";
+    int rank = 0;
+    for (const auto& r : f.regimes) {
+      if (rank >= 8) break;
+      out << "| " << ++rank << " | " << r.id << " | " << r.window << " | " << pct(r.stress_rmse_rel) << " | "
+          << signed_pct(r.stress_bias_rel) << " |\n";
+    }
+    out << "\n";
+  }
+  out << "Systematic trends (signed residuals, simulated - measured, against confining pressure, shape descriptors "
+         "and strain level; Holm-adjusted at 5 %):\n\n";
+  if (f.statements.empty()) {
+    out << "- none significant: the residuals show no trend with pressure, shape or strain level that the noise "
+           "cannot explain.\n";
+  } else {
+    for (const auto& s : f.statements) out << "- " << s << "\n";
+  }
+  // The strongest non-significant trends, so a reader sees what was tested.
+  int shown = 0;
+  for (const auto& t : f.trends) {
+    if (t.significant || shown >= 3) continue;
+    if (shown == 0) out << "\nStrongest trends that are not significant:\n\n";
+    out << "- " << t.statement << "\n";
+    ++shown;
+  }
+  if (!f.collinear.empty()) {
+    out << "\nCollinear features (a trend on one cannot be told from a trend on the other):";
+    for (const auto& x : f.collinear) out << " " << x.feature_a << " ~ " << x.feature_b << " (r = " << fmt(x.r, 2) << ");";
+    out << "\n";
+  }
+  const NoiseBudget& n = c.misfit.noise;
+  out << "\nNoise budget of the misfit (share of the variance): simulation seeds " << pct(n.simulation_seeds, 0)
+      << ", measured sample's own packing scatter " << pct(n.measured_sample, 0) << ", measurement " << pct(n.measurement, 0)
+      << ".\n";
+  return out.str();
+}
+
+}  // namespace
+
+json comparison_json(const Dataset& dataset, const ModelSpec& model, const ModelEvaluation& ev, const FailureReport& failures,
+                     const std::vector<std::uint64_t>& seeds) {
+  json j = {{"status", ev.ok ? "ok" : "failed"},
+            {"message", ev.message},
+            {"dataset", dataset.name},
+            {"model", to_json(model)},
+            {"model_description", describe_model(model)},
+            {"seeds", seeds},
+            {"failed_replicates", ev.failed_replicates},
+            {"core_seconds", ev.core_seconds}};
+  if (!ev.ok) return j;
+  const json c = to_json(ev.comparison);
+  j["stress_rmse_rel"] = c["stress_rmse_rel"];
+  j["misfit"] = c["misfit"];
+  j["experiments"] = c["experiments"];
+  j["where_it_fails"] = to_json(failures);
+  return j;
+}
+
+std::string describe_model(const ModelSpec& model) {
+  std::string s = model.protocol.empty() ? "stock protocol" : "protocol " + model.protocol.dump();
+  if (s.size() > 160) s = s.substr(0, 157) + "...";
+  for (const auto& e : model.effects) s += " + " + e.effect + (e.parameters.empty() ? "" : " (" + values_text(e.parameters) + ")");
+  return s;
+}
+
+json overlay_json(const Dataset& dataset, const std::vector<OverlayModel>& models, const FailureReport* failures) {
+  json experiments = json::array();
+  const auto features = experiment_features(dataset);
+  for (std::size_t i = 0; i < dataset.experiments.size(); ++i) {
+    const Experiment& e = dataset.experiments[i];
+    json measured = {{"axial_strain", e.curve.axial_strain}, {"deviator_Pa", deviator_stress(e.curve, e.confining_pressure_Pa)}};
+    if (e.curve.has_volumetric_strain()) measured["volumetric_strain"] = e.curve.volumetric_strain;
+    json model_list = json::array();
+    for (const auto& m : models) {
+      if (!m.evaluation || !m.evaluation->ok || i >= m.evaluation->bands.size()) continue;
+      const SimulatedBand& b = m.evaluation->bands[i];
+      json mj = {{"label", m.label}, {"axial_strain", b.axial_strain}};
+      std::vector<double> mean, sd;
+      for (std::size_t k = 0; k < b.size(); ++k) {
+        mean.push_back(b.stress_mean_Pa[k] - e.confining_pressure_Pa);
+        sd.push_back(b.stress_sd_Pa[k]);
+      }
+      mj["deviator_mean_Pa"] = mean;
+      mj["deviator_sd_Pa"] = sd;
+      if (b.has_volumetric_strain()) {
+        mj["volumetric_mean"] = b.volumetric_mean;
+        mj["volumetric_sd"] = b.volumetric_sd;
+      }
+      json reps = json::array();
+      for (const auto& r : b.replicates) reps.push_back(deviator_stress(r, e.confining_pressure_Pa));
+      mj["replicates_deviator_Pa"] = reps;
+      const auto& c = m.evaluation->comparison.experiments[i];
+      mj["stress_rmse_rel"] = c.stress_rmse_rel;
+      mj["modulus_rel_error"] = opt(c.modulus.rel_error);
+      mj["peak_rel_error"] = opt(c.peak.rel_error);
+      mj["chi2"] = c.misfit.chi2;
+      mj["n_bins"] = c.misfit.n_bins;
+      model_list.push_back(mj);
+    }
+    experiments.push_back({{"id", e.id},
+                           {"confining_pressure_Pa", e.confining_pressure_Pa},
+                           {"n_particles", e.n_particles},
+                           {"features", features.count(e.id) ? json(features.at(e.id)) : json::object()},
+                           {"measured", measured},
+                           {"models", model_list}});
+  }
+  json j = {{"dataset", dataset.name}, {"experiments", experiments}};
+  if (failures) j["where_it_fails"] = to_json(*failures);
+  return j;
+}
+
+std::string comparison_report(const Dataset& dataset, const ModelSpec& model, const ModelEvaluation& ev,
+                              const FailureReport& failures) {
+  std::ostringstream out;
+  out << "# Model versus measurement: " << dataset.name << "\n\n";
+  out << "Model: " << describe_model(model) << "\n\n";
+  if (!ev.ok) {
+    out << "**The model could not be compared:** " << ev.message << "\n";
+    return out.str();
+  }
+  const DatasetComparison& c = ev.comparison;
+  int beyond = 0;
+  for (const auto& e : c.experiments) beyond += e.misfit.p_value < 0.01;
+  out << "**Overall stress error " << pct(c.stress_rmse_rel) << "** of the RMS measured deviator (RMS over "
+      << c.experiments.size() << " experiments); misfit chi2 = " << fmt(c.misfit.chi2, 4) << " over " << c.misfit.n_bins
+      << " bins (p = " << fmt(c.misfit.p_value, 2) << "); " << beyond << " of " << c.experiments.size()
+      << " experiments are beyond the seed and measurement noise (p < 0.01).\n\n";
+  out << "Seeds per experiment: " << (c.experiments.empty() ? 0 : c.experiments.front().n_replicates)
+      << "; failed replicates: " << ev.failed_replicates << "; engine time " << fmt(ev.core_seconds / 3600.0, 3)
+      << " core-hours.\n\n";
+  out << "| experiment | confining | stress error | bias | modulus error | peak error | volumetric RMSE | chi2 / bins | fit |\n"
+         "|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& e : c.experiments) {
+    out << "| " << e.id << " | " << kpa(e.confining_pressure_Pa) << " | " << pct(e.stress_rmse_rel) << " | "
+        << signed_pct(e.stress_bias_rel) << " | " << signed_pct(e.modulus.rel_error) << " | " << signed_pct(e.peak.rel_error)
+        << (e.peak_at_end ? " (still rising)" : "") << " | " << (e.volumetric_rmse ? fmt(*e.volumetric_rmse, 3) : "-") << " | "
+        << fmt(e.misfit.chi2, 3) << " / " << e.misfit.n_bins << " | " << fit_phrase(e.misfit) << " |\n";
+  }
+  out << "\nErrors by strain window (stress error; bias):\n\n| experiment |";
+  const auto& windows = c.experiments.empty() ? std::vector<WindowMetrics>{} : c.experiments.front().windows;
+  for (const auto& w : windows) out << " " << w.window.name << " [" << fmt(100 * w.window.lower, 2) << "-" << fmt(100 * w.window.upper, 2) << " %] |";
+  out << "\n|---|";
+  for (std::size_t k = 0; k < windows.size(); ++k) out << "---|";
+  out << "\n";
+  for (const auto& e : c.experiments) {
+    out << "| " << e.id << " |";
+    for (const auto& w : e.windows)
+      out << " " << (w.stress_rmse_rel ? pct(*w.stress_rmse_rel) + "; " + signed_pct(w.stress_bias_rel) : std::string("-")) << " |";
+    out << "\n";
+  }
+  out << "\n" << failures_section(failures, c);
+  out << "\nPlots: overlay.png (measured curve over the simulation's mean +- one seed-to-seed standard deviation, "
+         "and each seed), residuals.png (errors against the experiment features).\n";
+  return out.str();
+}
+
+std::string diagnosis_report(const Dataset& dataset, const ModelSpec& base, const Diagnosis& d) {
+  std::ostringstream out;
+  out << "# Diagnosis: " << dataset.name << "\n\nBase model: " << describe_model(base) << "\n\n";
+  if (!d.ok) {
+    out << "**The diagnosis could not run:** " << d.message << "\n";
+    return out.str();
+  }
+  const Selection& s = d.selection;
+  out << "## Verdict\n\n**" << s.verdict.statement << "**\n\n(kind: " << s.verdict.kind << ")\n\n";
+  if (!s.verdict.recommendations.empty()) {
+    out << (s.verdict.resolved ? "Measurements that would make it firmer or test it further:\n\n"
+                               : "Which measurement would resolve it:\n\n");
+    for (const auto& r : s.verdict.recommendations) out << "- **" << r.measurement << "**: " << r.reason << "\n";
+    out << "\n";
+  }
+  out << "## Ranking\n\nEach candidate was calibrated alone on top of the base model with the same seeds (common random "
+         "numbers) and judged with the base model's noise. "
+      << criterion_name(s.criterion) << " = -2 ln L + k ln n (n = " << s.baseline.n_bins
+      << " misfit bins); delta > 0 is better than the base (" << fmt(s.baseline_criterion, 5) << "); resolved needs delta >= 10 "
+         "and a lead of >= 6 over the runner-up.\n\n";
+  out << "| rank | effect | fitted parameters | stress error before -> after | -2 ln L before -> after | delta "
+      << criterion_name(s.criterion) << " | fixes | leaves | worsens |\n|---|---|---|---|---|---|---|---|---|\n";
+  int rank = 0;
+  for (const auto& r : s.ranking) {
+    out << "| " << ++rank << " | " << r.effect << " | " << (r.ok ? values_text(r.parameters) : "failed: " + r.message) << " | "
+        << pct(r.error_before) << " -> " << pct(r.error_after) << " | " << fmt(r.misfit_before, 5) << " -> " << fmt(r.misfit_after, 5)
+        << " | " << fmt(r.delta_criterion, 3) << " | ";
+    auto list = [&](const std::vector<std::string>& v) {
+      std::string t;
+      for (const auto& x : v) t += (t.empty() ? "" : ", ") + x;
+      return t.empty() ? std::string("-") : t;
+    };
+    out << list(r.fixes) << " | " << list(r.leaves) << " | " << list(r.worsens) << " |\n";
+  }
+  out << "\n";
+  // Calibration effort per candidate.
+  out << "Calibration effort: ";
+  for (std::size_t i = 0; i < d.calibrations.size(); ++i) {
+    const auto& c = d.calibrations[i];
+    out << (i ? "; " : "") << (c.effects.empty() ? "?" : c.effects.front()) << " " << c.evaluations << " evaluations";
+  }
+  out << ". Total engine time " << fmt(d.core_seconds / 3600.0, 3) << " core-hours.\n\n";
+  out << failures_section(d.failures, d.baseline.comparison);
+  return out.str();
+}
+
+std::string history_csv(const CalibrationResult& r) {
+  std::ostringstream out;
+  out << "evaluation,batch";
+  for (const auto& n : r.parameter_names) out << "," << n;
+  out << ",status,stress_rmse_rel,misfit,best_stress_rmse_rel,best_misfit,core_seconds\n";
+  out.precision(10);
+  for (const auto& s : r.history) {
+    out << s.evaluation << "," << s.batch;
+    for (double v : s.values) out << "," << v;
+    out << "," << (s.ok ? "ok" : "failed") << "," << (s.ok ? fmt(s.stress_rmse_rel, 8) : "") << ","
+        << (s.ok ? fmt(s.misfit, 10) : "") << "," << (std::isfinite(s.best_stress_rmse_rel) ? fmt(s.best_stress_rmse_rel, 8) : "")
+        << "," << (std::isfinite(s.best_misfit) ? fmt(s.best_misfit, 10) : "") << "," << s.core_seconds << "\n";
+  }
+  return out.str();
+}
+
+std::string calibration_report(const Dataset& dataset, const CalibrationResult& r) {
+  std::ostringstream out;
+  std::string names;
+  for (const auto& e : r.effects) names += (names.empty() ? "" : " + ") + e;
+  out << "# Calibration of " << names << " on " << dataset.name << "\n\n";
+  if (!r.ok) {
+    out << "**The calibration failed:** " << r.message << "\n";
+    return out.str();
+  }
+  out << "Before (base model): stress error " << pct(r.before.comparison.stress_rmse_rel) << ", -2 ln L "
+      << fmt(r.before.comparison.misfit.neg2_log_likelihood, 6) << ".\n\nAfter: stress error "
+      << pct(r.after.comparison.stress_rmse_rel) << ", -2 ln L " << fmt(r.after.comparison.misfit.neg2_log_likelihood, 6)
+      << " with ";
+  for (std::size_t i = 0; i < r.parameter_names.size(); ++i)
+    out << (i ? ", " : "") << r.parameter_names[i] << " = " << fmt(r.best_values[i], 4);
+  if (r.parameter_names.empty()) out << "the switch on";
+  out << " (" << r.evaluations << " evaluations, " << fmt(r.core_seconds / 3600.0, 3) << " core-hours).\n\n";
+  out << "## The error, iteration by iteration\n\n| evaluation | batch |";
+  for (const auto& n : r.parameter_names) out << " " << n << " |";
+  out << " stress error | -2 ln L | best stress error so far | best -2 ln L so far |\n|---|---|";
+  for (std::size_t i = 0; i < r.parameter_names.size(); ++i) out << "---|";
+  out << "---|---|---|---|\n";
+  for (const auto& s : r.history) {
+    out << "| " << s.evaluation << " | " << s.batch << " |";
+    for (double v : s.values) out << " " << fmt(v, 4) << " |";
+    out << " " << (s.ok ? pct(s.stress_rmse_rel) : "failed") << " | " << (s.ok ? fmt(s.misfit, 6) : "-") << " | "
+        << pct(s.best_stress_rmse_rel) << " | " << fmt(s.best_misfit, 6) << " |\n";
+  }
+  out << "\n## Per experiment\n\n| experiment | stress error before | after | modulus error before | after | peak error before | after |\n"
+         "|---|---|---|---|---|---|---|\n";
+  const auto& b = r.before.comparison.experiments;
+  const auto& a = r.after.comparison.experiments;
+  for (std::size_t i = 0; i < b.size() && i < a.size(); ++i)
+    out << "| " << b[i].id << " | " << pct(b[i].stress_rmse_rel) << " | " << pct(a[i].stress_rmse_rel) << " | "
+        << signed_pct(b[i].modulus.rel_error) << " | " << signed_pct(a[i].modulus.rel_error) << " | "
+        << signed_pct(b[i].peak.rel_error) << " | " << signed_pct(a[i].peak.rel_error) << " |\n";
+  out << "\nUpdated model (model.json, for `granevo compare --model`): " << describe_model(r.model) << "\n";
+  return out.str();
+}
+
+}  // namespace granevo::calibration
