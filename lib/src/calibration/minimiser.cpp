@@ -75,7 +75,20 @@ MinimiserResult line_search(const BatchObjective& objective, const std::vector<d
     const double right = std::next(best) == seen.end() ? xb : std::next(best)->first;
     const double gl = xb - left, gr = right - xb;
     if (std::max(gl, gr) < options.tolerance) break;
-    const double x = gr >= gl ? xb + kGolden * gr : xb - kGolden * gl;
+    double x = gr >= gl ? xb + kGolden * gr : xb - kGolden * gl;
+    // A parabola through the best point and its neighbours, when they bracket it and its
+    // vertex falls well inside the bracket, away from the points already evaluated (Brent's
+    // safeguard): one step there is worth several golden-section steps on a smooth valley.
+    if (gl > 0 && gr > 0 && std::isfinite(seen[left]) && std::isfinite(seen[right])) {
+      const double fa = seen[left], fb = best->second, fc = seen[right];
+      const double p = (xb - left) * (xb - left) * (fb - fc) - (xb - right) * (xb - right) * (fb - fa);
+      const double q = (xb - left) * (fb - fc) - (xb - right) * (fb - fa);
+      if (q != 0.0) {
+        const double v = xb - 0.5 * p / q;
+        const double margin = std::max(0.5 * options.tolerance, 0.1 * std::min(gl, gr));
+        if (v > left + margin && v < right - margin && std::abs(v - xb) > margin) x = v;
+      }
+    }
     if (!run({x})) break;
   }
   auto best = std::min_element(seen.begin(), seen.end(), [](const auto& a, const auto& b) { return a.second < b.second; });

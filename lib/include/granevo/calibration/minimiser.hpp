@@ -35,8 +35,10 @@ struct MinimiserOptions {
   void validate() const;
 };
 
-/// Grid + golden section on [0, 1] (x0 has one entry). Batch 1: the grid (and x0); then one
-/// point per batch, placed 0.382 of the way into the larger gap next to the best point so far.
+/// Grid + Brent-style refinement on [0, 1] (x0 has one entry). Batch 1: the grid (and x0); then
+/// one point per batch: the vertex of the parabola through the best point and its neighbours
+/// when it falls well inside their bracket, else 0.382 of the way into the larger gap next to
+/// the best point (golden section).
 /// Spends at most `budget` evaluations (fewer once the bracket is below the tolerance).
 [[nodiscard]] MinimiserResult line_search(const BatchObjective& objective, const std::vector<double>& x0, int budget,
                                           const MinimiserOptions& options = {});
