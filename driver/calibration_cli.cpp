@@ -49,7 +49,7 @@ std::string percent(double v) {
   return buf;
 }
 
-CalibrationSession open_session(const CalibrationArgs& a, const std::string& tag) {
+CalibrationSession open_session(const CalibrationArgs& a, const std::string& tag, bool every_run) {
   if (a.seeds < 2) throw InputError("--seeds", "must be >= 2 (the seed noise must be estimable)", std::to_string(a.seeds));
   if (a.jobs < 1) throw InputError("--jobs", "must be >= 1", std::to_string(a.jobs));
   if (!(a.measured_sample_factor >= 0.0) || !std::isfinite(a.measured_sample_factor))
@@ -83,7 +83,7 @@ CalibrationSession open_session(const CalibrationArgs& a, const std::string& tag
   so.jobs = a.jobs;
   so.keep_runs = a.keep_runs;
   so.timeout_s = a.timeout;
-  const bool verbose = a.verbose && !a.quiet;
+  const bool verbose = (a.verbose || every_run) && !a.quiet;
   so.on_run = [verbose, tag](const calibration::RunReport& r) {
     if (!verbose && r.ok) return;
     char buf[64];

@@ -35,6 +35,7 @@ struct CalibrationArgs {
   std::vector<std::string> candidates;
   std::vector<std::string> add;
   int budget = 8;
+  int validation_seeds = -1;  ///< -1: as many as --seeds; 0: none
   std::string minimiser = "auto";
   std::string criterion = "bic";
 };
@@ -56,8 +57,9 @@ struct CalibrationSession {
 };
 
 /// Loads and checks every input (throws InputError / DatasetError naming the problem) and
-/// checks that every experiment can be run under the model. `tag` prefixes progress lines.
-[[nodiscard]] CalibrationSession open_session(const CalibrationArgs& a, const std::string& tag);
+/// checks that every experiment can be run under the model. `tag` prefixes progress lines;
+/// `every_run`: a line per finished simulation (else only failed ones, or all with --verbose).
+[[nodiscard]] CalibrationSession open_session(const CalibrationArgs& a, const std::string& tag, bool every_run = false);
 
 /// Progress line on stderr unless quiet: "[tag] text".
 void progress(const CalibrationArgs& a, const std::string& tag, const std::string& text);

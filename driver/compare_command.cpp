@@ -15,7 +15,7 @@ namespace fs = std::filesystem;
 namespace {
 
 int run_compare(const CalibrationArgs& a) {
-  CalibrationSession s = open_session(a, "compare");
+  CalibrationSession s = open_session(a, "compare", true);
   progress(a, "compare", "dataset " + s.dataset.name + ": " + std::to_string(s.dataset.experiments.size()) +
                              " experiments x " + std::to_string(s.seeds.size()) + " seeds; model: " +
                              calibration::describe_model(s.model));

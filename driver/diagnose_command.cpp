@@ -7,6 +7,7 @@
 #include "commands.hpp"
 #include "granevo/calibration/report.hpp"
 #include "granevo/calibration/selection.hpp"
+#include "granevo/dem/triaxial.hpp"
 #include "granevo/error.hpp"
 #include "granevo/io/files.hpp"
 
@@ -56,6 +57,9 @@ int run_diagnose(const CalibrationArgs& a) {
   calibration::DiagnosisOptions o;
   o.calibration.evaluation = s.evaluation;
   o.calibration.budget = a.budget;
+  const int n_validation = a.validation_seeds < 0 ? a.seeds : a.validation_seeds;
+  if (n_validation == 1) throw InputError("--validation-seeds", "must be 0 (none) or >= 2", "1");
+  o.validation_seeds = dem::replicate_seeds(a.seed + static_cast<std::uint64_t>(a.seeds), n_validation);
   o.selection.criterion = calibration::parse_criterion(a.criterion == "bic" ? "BIC" : "AICc", "--criterion");
   std::string current;
   o.on_candidate = [&](const std::string& effect, int index, int total) {
@@ -70,7 +74,9 @@ int run_diagnose(const CalibrationArgs& a) {
                               " experiments x " + std::to_string(s.seeds.size()) + " seeds, " +
                               std::to_string(candidates.size()) + " candidates x <= " + std::to_string(a.budget) +
                               " evaluations; base model: " + calibration::describe_model(s.model));
-  progress(a, "diagnose", "base model ...");
+  progress(a, "diagnose", "base model ..." + std::string(o.validation_seeds.empty() ? "" : " (each candidate is fitted on seeds " +
+      std::to_string(s.seeds.front()) + ".." + std::to_string(s.seeds.back()) + " and judged on held-out seeds " +
+      std::to_string(o.validation_seeds.front()) + ".." + std::to_string(o.validation_seeds.back()) + ")"));
   const calibration::Diagnosis d =
       calibration::diagnose(*s.simulator, s.dataset, s.model, candidates, minimiser, o);
 
@@ -96,11 +102,15 @@ int run_diagnose(const CalibrationArgs& a) {
   for (const auto& c : d.calibrations)
     if (c.ok && !c.effects.empty()) io::write_json(s.out / "models" / (c.effects.front() + ".json"), calibration::to_json(c.model));
   // Overlay: the base model and the top-ranked candidate.
-  std::vector<calibration::OverlayModel> models{{"base model", &d.baseline}};
+  // (On the held-out seeds when there are any: those are the numbers the ranking used.)
+  const bool held_out = !d.validation_seeds.empty();
+  std::vector<calibration::OverlayModel> models{{"base model", held_out ? &d.validation_baseline : &d.baseline}};
   if (!d.selection.ranking.empty() && d.selection.ranking.front().ok)
-    for (const auto& c : d.calibrations)
+    for (std::size_t i = 0; i < d.calibrations.size(); ++i) {
+      const auto& c = d.calibrations[i];
       if (c.ok && !c.effects.empty() && c.effects.front() == d.selection.ranking.front().effect)
-        models.push_back({"+ " + c.effects.front(), &c.after});
+        models.push_back({"+ " + c.effects.front(), held_out ? &d.validations[i] : &c.after});
+    }
   io::write_json(s.out / "overlay.json", calibration::overlay_json(s.dataset, models, &d.failures));
   if (!a.no_plot) {
     for (const auto& [kind, input, file] : {std::tuple<std::string, std::string, std::string>{"overlay", "overlay.json", "overlay.png"},
@@ -141,6 +151,9 @@ void add_diagnose_command(CLI::App& app) {
   cmd->add_option("--budget", a->budget, "Evaluations per candidate (default 8)");
   cmd->add_option("--minimiser", a->minimiser, "auto (1-D search for one parameter, CMA-ES for more), cmaes or line");
   cmd->add_option("--criterion", a->criterion, "bic (default) or aicc");
+  cmd->add_option("--validation-seeds", a->validation_seeds,
+                  "Held-out seeds on which the fitted candidates are judged (default: as many as --seeds; 0: judge on the "
+                  "fitting seeds)");
   cmd->callback([a] {
     const int code = run_diagnose(*a);
     if (code != 0) throw CLI::RuntimeError(code);

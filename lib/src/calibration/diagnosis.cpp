@@ -141,6 +141,19 @@ void DiagnosisOptions::validate() const {
   if (calibration.evaluation.min_replicates < 2)
     throw InputError("diagnosis.calibration.evaluation.min_replicates", "must be >= 2 (the seed noise must be known)",
                      std::to_string(calibration.evaluation.min_replicates));
+  const auto& fit = calibration.evaluation.seeds;
+  for (std::uint64_t s : validation_seeds)
+    if (std::find(fit.begin(), fit.end(), s) != fit.end())
+      throw InputError("diagnosis.validation_seeds", "must differ from the calibration seeds", "seed " + std::to_string(s));
+  if (!validation_seeds.empty()) {
+    EvaluationOptions v = calibration.evaluation;
+    v.seeds = validation_seeds;
+    v.min_replicates = std::min<int>(v.min_replicates, static_cast<int>(validation_seeds.size()));
+    if (validation_seeds.size() < 2)
+      throw InputError("diagnosis.validation_seeds", "need at least 2 seeds (the seed noise must be known)",
+                       std::to_string(validation_seeds.size()));
+    v.validate();
+  }
 }
 
 Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const ModelSpec& base,
@@ -155,7 +168,22 @@ Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const
     return d;
   }
   d.failures = locate_failures(d.baseline.comparison, experiment_features(dataset), options.locate);
-  const FitSummary before = summarize(d.baseline.comparison);
+  const bool validate = !options.validation_seeds.empty();
+  EvaluationOptions held_out = options.calibration.evaluation;
+  if (validate) {
+    d.validation_seeds = options.validation_seeds;
+    held_out.seeds = options.validation_seeds;
+    held_out.min_replicates = std::min<int>(held_out.min_replicates, static_cast<int>(held_out.seeds.size()));
+    d.validation_baseline = evaluate_model(simulator, dataset, base, held_out);
+    d.core_seconds += d.validation_baseline.core_seconds;
+    if (!d.validation_baseline.ok) {
+      d.message = "the base model failed on the validation seeds: " + d.validation_baseline.message;
+      return d;
+    }
+    if (options.calibration.noise_from_base)
+      held_out.reference_noise = std::make_shared<const NoiseModel>(d.validation_baseline.comparison.noise);
+  }
+  const FitSummary before = summarize(validate ? d.validation_baseline.comparison : d.baseline.comparison);
   std::vector<CandidateFit> fits;
   int index = 0;
   for (const auto& effect : candidates) {
@@ -176,15 +204,30 @@ Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const
         r.message = e.what();
       }
     }
+    ModelEvaluation v;
+    if (r.ok && validate) {
+      try {
+        v = evaluate_model(simulator, dataset, r.model, held_out);
+      } catch (const std::exception& e) {
+        v.ok = false;
+        v.message = e.what();
+      }
+      d.core_seconds += v.core_seconds;
+      if (!v.ok) {
+        r.ok = false;
+        r.message = "the fitted model failed on the validation seeds: " + v.message;
+      }
+    }
     fit.ok = r.ok;
     fit.message = r.message;
     if (r.ok) {
-      fit.after = summarize(r.after.comparison);
+      fit.after = summarize(validate ? v.comparison : r.after.comparison);
       fit.parameters = ParameterSpace({effect}).settings(r.best_values).front().parameters;
     }
     d.core_seconds += r.core_seconds;
     fits.push_back(std::move(fit));
     d.calibrations.push_back(std::move(r));
+    if (validate) d.validations.push_back(std::move(v));
   }
   d.selection = select_effect(before, fits, coverage(dataset, options.selection), options.selection);
   d.ok = true;
@@ -235,6 +278,22 @@ json to_json(const Diagnosis& d) {
   j["baseline"] = s["baseline"];
   j["baseline"]["comparison"] = to_json(d.baseline.comparison);
   j["failures"] = to_json(d.failures);
+  if (!d.validation_seeds.empty()) {
+    // The ranking above was made on these held-out seeds; "baseline" is their base model.
+    j["validation"] = {{"seeds", d.validation_seeds},
+                       {"note", "candidates fitted on the calibration seeds, judged on these held-out seeds"},
+                       {"fit_seeds_baseline", to_json(summarize(d.baseline.comparison))}};
+    j["baseline"]["comparison"] = to_json(d.validation_baseline.comparison);
+    json v = json::array();
+    for (std::size_t i = 0; i < d.validations.size(); ++i) {
+      const auto& ev = d.validations[i];
+      v.push_back({{"effect", i < d.calibrations.size() && !d.calibrations[i].effects.empty() ? d.calibrations[i].effects.front() : ""},
+                   {"status", ev.ok ? "ok" : "failed"},
+                   {"stress_rmse_rel", ev.ok ? json(ev.comparison.stress_rmse_rel) : json(nullptr)},
+                   {"misfit", ev.ok ? json(ev.comparison.misfit.neg2_log_likelihood) : json(nullptr)}});
+    }
+    j["validation"]["candidates"] = v;
+  }
   json calibrations = json::array();
   for (const auto& c : d.calibrations) calibrations.push_back(to_json(c));
   j["calibrations"] = calibrations;

@@ -237,7 +237,12 @@ std::string diagnosis_report(const Dataset& dataset, const ModelSpec& base, cons
     out << "\n";
   }
   out << "## Ranking\n\nEach candidate was calibrated alone on top of the base model with the same seeds (common random "
-         "numbers) and judged with the base model's noise. "
+         "numbers) and judged with the base model's noise";
+  if (!d.validation_seeds.empty())
+    out << ", on " << d.validation_seeds.size() << " held-out seeds (" << d.validation_seeds.front() << ".."
+        << d.validation_seeds.back() << ") that the fit never saw: the best of a few noisy evaluations is biased low, the "
+           "held-out evaluation is not";
+  out << ". "
       << criterion_name(s.criterion) << " = -2 ln L + k ln n (n = " << s.baseline.n_bins
       << " misfit bins); delta > 0 is better than the base (" << fmt(s.baseline_criterion, 5) << "); resolved needs delta >= 10 "
          "and a lead of >= 6 over the runner-up.\n\n";

@@ -124,6 +124,13 @@ struct DiagnosisOptions {
   CalibrationOptions calibration;  ///< per candidate
   SelectionOptions selection;
   LocateOptions locate;
+  /// Held-out seeds (disjoint from calibration.evaluation.seeds; empty = none). When given,
+  /// every candidate is fitted on the calibration seeds and then judged, like the base
+  /// model, on these: the minimum of a few noisy evaluations is biased low (an effect that
+  /// changes the packing draws a new packing at every parameter value, and the best draw
+  /// wins), and an out-of-sample comparison removes that bias. The ranking and the verdict
+  /// use the validation evaluations.
+  std::vector<std::uint64_t> validation_seeds;
   /// Called before each candidate is calibrated (index 1-based).
   std::function<void(const std::string& effect, int index, int total)> on_candidate;
   void validate() const;
@@ -133,6 +140,11 @@ struct Diagnosis {
   bool ok = false;
   std::string message;
   ModelEvaluation baseline;
+  /// With validation seeds: the base model and each candidate's fitted model (in candidate
+  /// order; failed ones ok = false) on those seeds; the selection is made on these.
+  std::vector<std::uint64_t> validation_seeds;
+  ModelEvaluation validation_baseline;
+  std::vector<ModelEvaluation> validations;
   FailureReport failures;  ///< where the base model fails
   std::vector<CalibrationResult> calibrations;  ///< in candidate order
   Selection selection;
