@@ -80,7 +80,7 @@ struct PackingSettings {
   double insertion_packing_fraction = 0.3;  ///< full-size solid fraction of the insertion cell
   double assumed_packing_fraction = 0.58;   ///< used only to size the cell for H / D
   int growth_steps = 3000;
-  double compaction_strain_rate_per_s = 20.0;  ///< wall closing rate while the walls are unloaded
+  double compaction_strain_rate_per_s = 20.0;  ///< isotropic closing rate of the walls (below 30 % of the target stress)
   /// Grain friction while packing (unset: contact.friction). Low friction while packing
   /// mimics the tapping that densifies the experiment's samples.
   std::optional<double> friction = 0.1;
@@ -91,13 +91,14 @@ struct PackingSettings {
   int max_attempts = 3;                     ///< packings tried (new derived seed each) before failing
 };
 
-/// The servo-controlled walls. Wall velocity = G (F_target - F) with the admittance G chosen
-/// as `stability_fraction` of the explicit stability limit of the wall contacts (pressure
-/// independent); while a wall carries less than `approach_threshold` of its target it closes
-/// in at the compaction rate instead.
+/// The walls. While packing they close in together at one strain rate (isotropic compaction,
+/// slowing down as the mean stress approaches the target) until the mean stress reaches
+/// `handover_fraction` of the confining stress; from then on each wall is servo-controlled:
+/// wall velocity = G (F_target - F) with the admittance G chosen as `stability_fraction` of
+/// the explicit stability limit of its contacts (pressure independent).
 struct ServoSettings {
-  double stability_fraction = 0.25;
-  double approach_threshold = 0.5;
+  double stability_fraction = 0.5;   ///< 0.25 lagged twice as much (2.6 % vs 1.3 % lateral error)
+  double handover_fraction = 0.9;
   int update_steps = 200;                  ///< targets (stress x current area) refreshed every this many steps
 };
 
@@ -130,6 +131,7 @@ struct LoadingSettings {
 };
 
 enum class ModulusEstimator {
+  SmallStrainSlope,  ///< least-squares slope of axial stress over [0, small_strain_window]
   InitialSlope,  ///< least-squares slope of axial stress over [0, window]
   Secant,        ///< (sigma(window) - sigma(0)) / window
   Hyperbolic,    ///< initial tangent 1/a of q = eps / (a + b eps) fitted over [0, hyperbolic_max_strain]
@@ -137,12 +139,17 @@ enum class ModulusEstimator {
 };
 
 [[nodiscard]] std::string to_string(ModulusEstimator e);
-/// "initial-slope", "secant", "hyperbolic", "unload-reload"; throws InputError naming `where`.
+/// "small-strain-slope", "initial-slope", "secant", "hyperbolic", "unload-reload"; throws
+/// InputError naming `where`.
 [[nodiscard]] ModulusEstimator parse_modulus_estimator(const std::string& name, const std::string& where = "estimator");
 
+/// The default fitness is the small-strain slope over 0-0.1 %: docs/triaxial.md shows it is
+/// 2-4x less noisy per core-second than the 0-0.25 % slope and separates rods from compact
+/// trimers at every packing size tried.
 struct AnalysisSettings {
-  ModulusEstimator estimator = ModulusEstimator::InitialSlope;
-  double window_strain = 0.0025;           ///< the paper's "near zero strain": 0-0.25 %
+  ModulusEstimator estimator = ModulusEstimator::SmallStrainSlope;
+  double small_strain_window = 0.001;      ///< window of the small-strain slope: 0-0.1 %
+  double window_strain = 0.0025;           ///< window of the initial slope: 0-0.25 %
   double hyperbolic_max_strain = 0.02;
   std::vector<double> secant_strains{0.0025, 0.005};
 };
@@ -177,6 +184,11 @@ struct TriaxialProtocol {
   AnalysisSettings analysis;
   NumericsSettings numerics;
   DeckSettings deck;
+
+  /// The protocol for fitness evaluations (campaigns): the defaults, compressed only to
+  /// 0.3 % strain, which every small-strain estimator needs and costs a fraction of the 4 %
+  /// test (docs/triaxial.md, "precision per cost").
+  [[nodiscard]] static TriaxialProtocol fitness();
 
   /// Throws InputError naming the key path ("loading.final_strain: must be > 0, got -1").
   void validate() const;
