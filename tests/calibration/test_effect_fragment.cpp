@@ -40,6 +40,8 @@ TEST_CASE("expressions: precedence, power, functions and dotted names", "[unit][
   CHECK(evaluate_expression("2 ^ 3 ^ 2", v, "t") == Approx(512));  // right-associative
   CHECK(evaluate_expression("-2 ^ 2", v, "t") == Approx(-4));
   CHECK(evaluate_expression("(1 + x) / 2", v, "t") == Approx(2));
+  CHECK(evaluate_expression("round(200 * 2.537)", v, "t") == 507.0);
+  CHECK(evaluate_expression("floor(2.7) + ceil(2.2)", v, "t") == 5.0);
   CHECK(evaluate_expression("sqrt(16) + cbrt(27) + pow(2, 10) + max(1, 5, 3) + min(4, -1) + abs(-2)", v, "t") ==
         Approx(4 + 3 + 1024 + 5 - 1 + 2));
   CHECK(evaluate_expression("exp(log(7))", v, "t") == Approx(7));

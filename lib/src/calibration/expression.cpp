@@ -121,6 +121,9 @@ private:
     if (name == "exp") return need(1), std::exp(args[0]);
     if (name == "log") return need(1), std::log(args[0]);
     if (name == "abs") return need(1), std::abs(args[0]);
+    if (name == "round") return need(1), std::round(args[0]);
+    if (name == "floor") return need(1), std::floor(args[0]);
+    if (name == "ceil") return need(1), std::ceil(args[0]);
     if (name == "pow") return need(2), std::pow(args[0], args[1]);
     if (name == "min" || name == "max") {
       if (args.empty()) fail(name + " needs at least one argument");
@@ -128,7 +131,7 @@ private:
       for (double a : args) v = name == "min" ? std::min(v, a) : std::max(v, a);
       return v;
     }
-    fail("unknown function '" + name + "' (known: sqrt, cbrt, exp, log, abs, pow, min, max)");
+    fail("unknown function '" + name + "' (known: sqrt, cbrt, exp, log, abs, round, floor, ceil, pow, min, max)");
   }
 };
 

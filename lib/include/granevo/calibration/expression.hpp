@@ -3,7 +3,7 @@
 /// `{{derived.normal_stiffness_N_per_m / sqrt(0.5 * particles.sphere_radius_m * delta)}}`.
 /// Numbers, names (letters, digits, '_' and '.', starting with a letter), + - * / ^ (power,
 /// right-associative), unary minus, parentheses and the functions sqrt, cbrt, exp, log, abs,
-/// pow(a, b), min(a, b, ...), max(a, b, ...).
+/// round, floor, ceil, pow(a, b), min(a, b, ...), max(a, b, ...).
 ///   double v = evaluate_expression("2 * pi * x", {{"x", 0.5}}, "friction.liggghts:12");
 #include <map>
 #include <string>
