@@ -35,6 +35,11 @@ int run_calibrate(const CalibrationArgs& a) {
   o.evaluation = s.evaluation;
   o.budget = a.budget;
   o.on_step = [&](const std::string& names, const calibration::CalibrationStep& step) {
+    auto misfit = [](double v) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.1f", v);
+      return std::string(buf);
+    };
     std::string values;
     for (std::size_t i = 0; i < step.values.size(); ++i) {
       char buf[64];
@@ -43,8 +48,9 @@ int run_calibrate(const CalibrationArgs& a) {
     }
     progress(a, "calibrate", names + " evaluation " + std::to_string(step.evaluation) + " (batch " +
                                  std::to_string(step.batch) + "): " + values + " -> " +
-                                 (step.ok ? "stress error " + percent(step.stress_rmse_rel) + " (best " +
-                                                percent(step.best_stress_rmse_rel) + ")"
+                                 (step.ok ? "stress error " + percent(step.stress_rmse_rel) + ", -2 ln L " +
+                                                misfit(step.misfit) + " (best so far by -2 ln L: " +
+                                                misfit(step.best_misfit) + ", error " + percent(step.best_stress_rmse_rel) + ")"
                                           : "failed: " + step.message));
   };
   progress(a, "calibrate", "dataset " + s.dataset.name + ": " + std::to_string(s.dataset.experiments.size()) +

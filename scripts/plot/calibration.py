@@ -138,7 +138,7 @@ def history(data, out):
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     ax = axes[0]
     ax.plot(ev, err, "o", color="tab:blue", label="evaluation")
-    ax.step(ev, best, where="post", color="tab:red", label="best so far")
+    ax.step(ev, best, where="post", color="tab:red", label="best so far (chosen by the misfit -2 ln L, not by this error)")
     if "error_before" in data:
         ax.axhline(100 * data["error_before"], color="grey", ls="--", lw=0.8, label="base model")
     ax.set_xlabel("evaluation", fontsize=8)
