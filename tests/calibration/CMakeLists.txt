@@ -5,5 +5,6 @@ granevo_add_tests(calibration
 # With the DEM module: the built-in effects as the LIGGGHTS simulator applies them (unit), the
 # engine runs and the hidden-effect diagnoses ([dem]), the commands.
 if(TARGET granevo_dem)
-  target_sources(test_calibration PRIVATE test_builtin_effects.cpp test_liggghts_dem.cpp test_calibration_cli.cpp)
+  target_sources(test_calibration PRIVATE test_builtin_effects.cpp test_liggghts_dem.cpp test_calibration_cli.cpp
+                                          test_hidden_effects.cpp)
 endif()

@@ -26,7 +26,7 @@ Experiment trimer_experiment(double pressure = 85e3) {
   e.id = "tri_p085k";
   e.shape = geometry::build_cluster(geometry::named_shape("tri"), 0.0025);
   e.confining_pressure_Pa = pressure;
-  e.n_particles = 60;
+  e.n_particles = 64;
   e.strain_rate_per_s = 1.0;
   e.file = "tri.csv";
   e.curve.axial_strain = {0.0, 0.01, 0.02};
@@ -72,7 +72,7 @@ TEST_CASE("every built-in effect is off at its default and changes only what it 
   const Experiment x = trimer_experiment();
   const ModelSpec base;
   const dem::TriaxialProtocol p0 = sim.protocol_for(x, base);
-  CHECK(p0.particles.count == 60);
+  CHECK(p0.particles.count == 64);
   CHECK(p0.loading.confining_pressure_Pa == 85e3);
   CHECK(p0.loading.final_strain == Approx(0.02 * 1.02));
   const json j0 = p0.to_json();

@@ -27,13 +27,14 @@ fs::path scratch(const std::string& name) {
   return p;
 }
 
-// A cheap experiment: 40 triangle trimers compressed to 0.4 % strain.
+// A cheap experiment: 64 triangle trimers (the fewest that give the 12 lateral plates the
+// 1.25 grain widths the engine requires) compressed to 0.4 % strain.
 Experiment small_experiment(const std::string& id, double pressure) {
   Experiment e;
   e.id = id;
   e.shape = geometry::build_cluster(geometry::named_shape("tri"), 0.0025);
   e.confining_pressure_Pa = pressure;
-  e.n_particles = 40;
+  e.n_particles = 64;
   e.strain_rate_per_s = 2.0;
   e.file = id + ".csv";
   for (int k = 0; k <= 8; ++k) {
@@ -131,7 +132,7 @@ TEST_CASE("an engine error in an effect's deck text is a failed replicate, never
 }
 
 TEST_CASE("simulated moduli and strengths of the stock model are in a physical band", "[dem][calibration]") {
-  // 50 triangle trimers at 40 and 170 kPa, 3 seeds: the initial modulus (0-0.25 %) of these
+  // 64 triangle trimers at 40 and 170 kPa, 3 seeds: the initial modulus (0-0.25 %) of these
   // polymer-bead packings is tens of MPa (the notes: 20-40 MPa at 85 kPa) and rises with
   // pressure; the peak friction angle of a frictional trimer packing is 20-45 degrees.
   const fs::path dir = scratch("physical");
@@ -144,7 +145,7 @@ TEST_CASE("simulated moduli and strengths of the stock model are in a physical b
     e.shape = geometry::build_cluster(geometry::named_shape("tri"), 0.0025);
     e.angles = geometry::named_shape("tri").angles();
     e.confining_pressure_Pa = p;
-    e.n_particles = 50;
+    e.n_particles = 64;
     e.strain_rate_per_s = 2.0;
     e.final_strain = 0.02;
     spec.experiments.push_back(e);
@@ -171,7 +172,7 @@ TEST_CASE("simulated moduli and strengths of the stock model are in a physical b
 }
 
 TEST_CASE("compare and calibrate end to end: the error falls and the updated model compares better", "[dem][calibration]") {
-  // A synthetic dataset from the stock model with grain friction 0.45 (3 pressures, 40
+  // A synthetic dataset from the stock model with grain friction 0.45 (3 pressures, 64
   // trimers, 1 % strain, each "lab" curve the mean of 4 packings); calibrate adds friction.
   const fs::path dir = scratch("cli");
   const fs::path data = dir / "data";
@@ -186,7 +187,7 @@ TEST_CASE("compare and calibrate end to end: the error falls and the updated mod
       e.shape = geometry::build_cluster(geometry::named_shape("tri"), 0.0025);
       e.angles = geometry::named_shape("tri").angles();
       e.confining_pressure_Pa = p;
-      e.n_particles = 40;
+      e.n_particles = 64;
       e.strain_rate_per_s = 2.0;
       e.final_strain = 0.0095;
       spec.experiments.push_back(e);
@@ -218,12 +219,12 @@ TEST_CASE("compare and calibrate end to end: the error falls and the updated mod
   CHECK(fs::exists(dir / "c1" / "report.md"));
 
   const auto k = testing::run_cli(args({"calibrate", data.string(), "--model", (dir / "base.json").string(), "--add", "friction",
-                                        "--budget", "5", "--out", (dir / "cal").string()}));
+                                        "--budget", "7", "--out", (dir / "cal").string()}));
   INFO(k.out << k.err);
   REQUIRE(k.exit_code == 0);
   const json cal = io::read_json(dir / "cal" / "calibration.json");
   REQUIRE(cal["status"] == "ok");
-  CHECK(cal["history"].size() == 5);
+  CHECK(cal["history"].size() == 7);
   const double fitted = cal["best_values"][0].get<double>();
   CHECK(fitted > 0.3);
   CHECK(fitted < 0.7);
@@ -235,7 +236,21 @@ TEST_CASE("compare and calibrate end to end: the error falls and the updated mod
       best = s["best_misfit"].get<double>();
     }
   }
-  CHECK(cal["error_after"].get<double>() < 0.75 * cal["error_before"].get<double>());
+  // The error falls most of the way to what the true model itself scores on these seeds (the
+  // seed noise of 64-grain packings is the floor, so a fixed fraction of the error before
+  // would be a statement about the noise, not the fit); the truth is clearly better than the
+  // base. (With 5 evaluations the search stopped on its grid point 0.525: 40.5 % -> 16.6 %
+  // against the truth's 7.2 %; hence 7.)
+  io::write_json(dir / "truth.json", to_json(fast_base().with({"friction", {{"coefficient", 0.45}}})));
+  const auto ct = testing::run_cli(args({"compare", data.string(), "--model", (dir / "truth.json").string(), "--out",
+                                         (dir / "ct").string(), "--no-plot"}));
+  REQUIRE(ct.exit_code == 0);
+  const double truth_error = io::read_json(dir / "ct" / "comparison.json")["stress_rmse_rel"].get<double>();
+  INFO("error before " << cal["error_before"] << ", after " << cal["error_after"] << ", true model " << truth_error);
+  CHECK(truth_error < 0.9 * cal["error_before"].get<double>());
+  CHECK(cal["error_after"].get<double>() < cal["error_before"].get<double>());
+  const double before_error = cal["error_before"].get<double>();
+  CHECK(cal["error_after"].get<double>() <= truth_error + 0.25 * (before_error - truth_error));
   CHECK(fs::exists(dir / "cal" / "calibration.png"));
   CHECK(fs::exists(dir / "cal" / "history.csv"));
   const json model = io::read_json(dir / "cal" / "model.json");
