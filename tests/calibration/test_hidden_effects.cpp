@@ -119,6 +119,32 @@ TEST_CASE("diagnose finds a hidden grain friction in engine-made data", "[dem][c
 // bins) and friction ranks first with no gain; matched at 300 kPa hertz ranked first with
 // 2.998e5 but a BIC gain of -3. Linear vs Hertzian contacts barely change these 64-grain
 // monotonic curves; the second hidden effect still has to be demonstrated (see the report).
+// Known failing at CI sizes (compiled only with GRANEVO_KNOWN_FAILING_TESTS): with 2 + 2 seeds
+// cohesion ranked first and was fitted at 3.18e7 for a true 3e7, but its BIC gain was 8.3
+// (< 10) and the error fell only 17.5 % -> 14.5 %; with 3 + 3 seeds rolling resistance edged
+// ahead (BIC gain 8.9) and the verdict named no winner. 64-trimer packings are too noisy to
+// resolve it; kept as the target for larger packings.
+#ifdef GRANEVO_KNOWN_FAILING_TESTS
+TEST_CASE("diagnose finds a hidden grain cohesion in engine-made data", "[dem][calibration][hidden]") {
+  // Adhesion adds strength that does not scale with the confining pressure: large at 40 kPa,
+  // small at 200 kPa. Friction scales with it, so the pressure trend separates the two.
+  // With 2 + 2 seeds cohesion ranked first at 3.18e7 (truth 3e7) but its BIC gain was 8.3:
+  // the third seed pair sharpens the noise estimate, as for friction.
+  const ModelSpec truth = base_model().with({"cohesion", {{"energy_density_J_per_m3", 3e7}}});
+  Design design;
+  design.pressures_Pa = {40e3, 80e3, 140e3, 200e3};
+  design.seeds = 3;
+  const json d = diagnose_hidden("cohesion", truth, "cohesion,friction,rolling_resistance", 4000, design);
+  const json& best = d["ranking"][0];
+  CHECK(best["effect"] == "cohesion");
+  CHECK(best["delta_criterion"].get<double>() >= 10.0);
+  CHECK(best["error_after"].get<double>() < 0.8 * best["error_before"].get<double>());
+  CHECK(best["parameters"]["energy_density_J_per_m3"].get<double>() > 1e7);
+  CHECK(best["parameters"]["energy_density_J_per_m3"].get<double>() <= 5e7);
+  CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == "cohesion"));
+}
+#endif
+
 // Not compiled unless GRANEVO_KNOWN_FAILING_TESTS is defined, so CI stays green without a
 // test that cannot fail.
 #ifdef GRANEVO_KNOWN_FAILING_TESTS
