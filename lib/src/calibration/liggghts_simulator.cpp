@@ -12,6 +12,7 @@
 #include "granevo/dem/triaxial.hpp"
 #include "granevo/error.hpp"
 #include "granevo/io/data_paths.hpp"
+#include "granevo/splitmix.hpp"
 
 namespace granevo::calibration {
 
@@ -26,12 +27,6 @@ std::uint64_t fnv1a(const std::string& s) {
   return h;
 }
 
-std::uint64_t mix64(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
 
 std::string hex(std::uint64_t v) {
   char buf[17];
@@ -55,7 +50,7 @@ std::string particle_key(const dem::Particle& p) {
 // experiments do not share packings (their seed noise is then independent, as the misfit
 // assumes) while every model sees the same packing seed per experiment (common random numbers).
 std::uint64_t engine_seed(const std::string& experiment_id, std::uint64_t seed) {
-  return mix64(seed ^ fnv1a(experiment_id)) % 4000000000ULL + 1;
+  return splitmix64(seed ^ fnv1a(experiment_id)) % 4000000000ULL + 1;
 }
 
 Variables derived_variables(const dem::TriaxialProtocol& p, const dem::Particle& particle) {

@@ -20,6 +20,7 @@
 #include "granevo/io/cluster_io.hpp"
 #include "granevo/io/files.hpp"
 #include "granevo/opt/optimizer.hpp"
+#include "granevo/splitmix.hpp"
 
 namespace granevo::campaign {
 
@@ -40,19 +41,11 @@ std::string replicate_id(long generation, int candidate, int replicate) {
   return candidate_id(generation, candidate) + "-r" + std::to_string(replicate);
 }
 
-/// SplitMix64: derives independent, reproducible seeds from (campaign seed, indices).
-std::uint64_t mix(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
-
 std::uint64_t replicate_seed(const CampaignConfig& c, long generation, int candidate, int replicate) {
   // LIGGGHTS wants seeds that are large primes or at least > 10000; keep them in [1e4, 2^31).
-  std::uint64_t h = mix(c.seed * 1000003ULL + static_cast<std::uint64_t>(replicate));
+  std::uint64_t h = splitmix64(c.seed * 1000003ULL + static_cast<std::uint64_t>(replicate));
   if (!c.fitness.common_random_numbers)
-    h = mix(h ^ mix(static_cast<std::uint64_t>(generation) * 7919ULL + static_cast<std::uint64_t>(candidate)));
+    h = splitmix64(h ^ splitmix64(static_cast<std::uint64_t>(generation) * 7919ULL + static_cast<std::uint64_t>(candidate)));
   return 10007 + h % 2000000000ULL;
 }
 

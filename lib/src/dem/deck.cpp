@@ -9,6 +9,7 @@
 #include "granevo/geometry/descriptors.hpp"
 #include "granevo/geometry/rigid_body.hpp"
 #include "granevo/geometry/shapes.hpp"
+#include "granevo/splitmix.hpp"
 
 namespace granevo::dem {
 
@@ -129,13 +130,6 @@ CellDesign design_cell(const TriaxialProtocol& p, const Particle& particle, doub
 // Seeds and servo gains
 
 namespace {
-
-std::uint64_t splitmix64(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
 
 bool is_prime(std::uint32_t n) {
   if (n < 2) return false;

@@ -9,6 +9,7 @@
 #include "granevo/geometry/descriptors.hpp"
 #include "granevo/error.hpp"
 #include "granevo/io/files.hpp"
+#include "granevo/splitmix.hpp"
 #include "triaxial_internal.hpp"
 
 namespace granevo::dem {
@@ -66,12 +67,6 @@ std::uint64_t shape_hash(const Particle& p) {
   return h;
 }
 
-std::uint64_t mix64(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
 
 }  // namespace
 
@@ -316,7 +311,7 @@ ModulusEstimate evaluate_modulus(const Particle& particle, const TriaxialProtoco
   ModulusEstimate e;
   const std::uint64_t shape = shape_hash(particle);
   for (std::uint64_t s : seeds) {
-    const std::uint64_t seed = options.common_random_numbers ? s : mix64(s ^ shape);
+    const std::uint64_t seed = options.common_random_numbers ? s : splitmix64(s ^ shape);
     RunOptions o = options.run;
     o.run_dir = options.run.run_dir / ("seed_" + std::to_string(seed));
     TriaxialResult r = run_triaxial(particle, protocol, seed, o);
