@@ -60,11 +60,7 @@ int run_calibrate(const CalibrationArgs& a) {
   const calibration::CalibrationResult r =
       calibration::calibrate(*s.simulator, s.dataset, s.model, effects, minimiser, o);
   json j = calibration::to_json(r);
-  j["dataset"] = s.dataset.name;
-  j["base_model"] = calibration::to_json(s.model);
-  j["seeds"] = s.seeds;
-  j["budget"] = a.budget;
-  j["minimiser"] = a.minimiser;
+  add_run_inputs(j, s, a, "budget");
   io::write_json(s.out / "calibration.json", j);
   io::write_text(s.out / "history.csv", calibration::history_csv(r));
   io::write_text(s.out / "report.md", calibration::calibration_report(s.dataset, r));

@@ -38,6 +38,15 @@ void add_common_options(CLI::App* cmd, CalibrationArgs& a) {
   cmd->add_flag("--verbose", a.verbose, "A progress line for every simulation");
 }
 
+void add_run_inputs(nlohmann::json& result, const CalibrationSession& s, const CalibrationArgs& a,
+                    const std::string& budget_key) {
+  result["dataset"] = s.dataset.name;
+  result["base_model"] = calibration::to_json(s.model);
+  result["seeds"] = s.seeds;
+  result[budget_key] = a.budget;
+  result["minimiser"] = a.minimiser;
+}
+
 void progress(const CalibrationArgs& a, const std::string& tag, const std::string& text) {
   if (!a.quiet) std::cerr << "[" << tag << "] " << text << std::endl;
 }

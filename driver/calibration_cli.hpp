@@ -61,6 +61,11 @@ struct CalibrationSession {
 /// `every_run`: a line per finished simulation (else only failed ones, or all with --verbose).
 [[nodiscard]] CalibrationSession open_session(const CalibrationArgs& a, const std::string& tag, bool every_run = false);
 
+/// What every result file of calibrate / diagnose records about its inputs: dataset, base
+/// model, seeds, minimiser and the budget under `budget_key`, merged into `result`.
+void add_run_inputs(nlohmann::json& result, const CalibrationSession& s, const CalibrationArgs& a,
+                    const std::string& budget_key);
+
 /// Progress line on stderr unless quiet: "[tag] text".
 void progress(const CalibrationArgs& a, const std::string& tag, const std::string& text);
 

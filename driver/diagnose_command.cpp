@@ -81,11 +81,7 @@ int run_diagnose(const CalibrationArgs& a) {
       calibration::diagnose(*s.simulator, s.dataset, s.model, candidates, minimiser, o);
 
   json j = calibration::to_json(d);
-  j["dataset"] = s.dataset.name;
-  j["base_model"] = calibration::to_json(s.model);
-  j["seeds"] = s.seeds;
-  j["budget_per_candidate"] = a.budget;
-  j["minimiser"] = a.minimiser;
+  add_run_inputs(j, s, a, "budget_per_candidate");
   json names = json::array();
   for (const auto& c : candidates) names.push_back(c.name);
   j["candidates"] = names;

@@ -47,6 +47,10 @@ double third(const EffectParameter& p) {
 
 }  // namespace
 
+TEST_CASE("effect fragments know exactly the deck's hooks", "[unit][calibration]") {
+  CHECK(calibration::fragment_hooks() == dem::deck_hooks());
+}
+
 TEST_CASE("the built-in effect library holds the effects issue 6 asks for, each documented", "[unit][calibration]") {
   const EffectLibrary lib = load_effect_library();
   for (const char* name : {"rolling_resistance", "hertz", "friction", "tangential_stiffness_ratio", "cohesion", "damping",

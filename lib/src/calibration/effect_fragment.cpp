@@ -64,6 +64,8 @@ std::string number_text(double v) {
 
 }  // namespace
 
+// The deck's hooks (dem::deck_hooks()); repeated here because this file builds without the
+// DEM module. A test with the DEM module asserts the two lists are equal.
 const std::vector<std::string>& fragment_hooks() {
   static const std::vector<std::string> hooks = {"setup", "after_packing", "before_shear", "finish"};
   return hooks;
