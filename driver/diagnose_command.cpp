@@ -126,8 +126,10 @@ int run_diagnose(const CalibrationArgs& a) {
       continue;
     }
     for (const auto& [k, v] : r.parameters) std::cout << k << " = " << v << " ";
-    std::cout << "stress error " << percent(r.error_before) << " -> " << percent(r.error_after) << ", delta "
-              << r.delta_criterion << "\n";
+    std::cout << "stress error " << percent(r.error_before) << " -> " << percent(r.error_after);
+    if (r.modulus_error_before && r.modulus_error_after)
+      std::cout << ", modulus error " << percent(*r.modulus_error_before) << " -> " << percent(*r.modulus_error_after);
+    std::cout << ", delta " << r.delta_criterion << "\n";
   }
   for (const auto& rec : sel.verdict.recommendations) std::cout << "to resolve: " << rec.measurement << ": " << rec.reason << "\n";
   std::cout << "engine time: " << counters.core_seconds / 3600.0 << " core-hours (" << counters.runs << " runs, "

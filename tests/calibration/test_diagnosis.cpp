@@ -95,6 +95,12 @@ TEST_CASE("diagnosis finds a hidden strengthening effect", "[unit][calibration]"
   CHECK(j["ranking"][0]["effect"] == "strengthening");
   for (const char* key : {"effect", "parameters", "error_before", "error_after", "criterion"})
     CHECK(j["ranking"][0].contains(key));
+  // The small-strain modulus error is reported beside the stress error (RMS over experiments).
+  REQUIRE(best.modulus_error_before);
+  REQUIRE(best.modulus_error_after);
+  CHECK(*best.modulus_error_before == Approx(d.selection.baseline.modulus_rmse_rel.value()));
+  CHECK(j["ranking"][0]["modulus_error_before"].is_number());
+  CHECK(j["baseline"]["fit"]["modulus_rmse_rel"].is_number());
   CHECK(j["verdict"]["resolved"] == true);
   CHECK(j["failures"].contains("trends"));
 }

@@ -246,13 +246,15 @@ std::string diagnosis_report(const Dataset& dataset, const ModelSpec& base, cons
       << criterion_name(s.criterion) << " = -2 ln L + k ln n (n = " << s.baseline.n_bins
       << " misfit bins); delta > 0 is better than the base (" << fmt(s.baseline_criterion, 5) << "); resolved needs delta >= 10 "
          "and a lead of >= 6 over the runner-up.\n\n";
-  out << "| rank | effect | fitted parameters | stress error before -> after | -2 ln L before -> after | delta "
-      << criterion_name(s.criterion) << " | fixes | leaves | worsens |\n|---|---|---|---|---|---|---|---|---|\n";
+  out << "| rank | effect | fitted parameters | stress error before -> after | modulus error before -> after | -2 ln L before -> after | delta "
+      << criterion_name(s.criterion) << " | fixes | leaves | worsens |\n|---|---|---|---|---|---|---|---|---|---|\n";
   int rank = 0;
   for (const auto& r : s.ranking) {
     out << "| " << ++rank << " | " << r.effect << " | " << (r.ok ? values_text(r.parameters) : "failed: " + r.message) << " | "
-        << pct(r.error_before) << " -> " << pct(r.error_after) << " | " << fmt(r.misfit_before, 5) << " -> " << fmt(r.misfit_after, 5)
-        << " | " << fmt(r.delta_criterion, 3) << " | ";
+        << pct(r.error_before) << " -> " << pct(r.error_after) << " | "
+        << (r.modulus_error_before && r.modulus_error_after ? pct(*r.modulus_error_before) + " -> " + pct(*r.modulus_error_after)
+                                                            : std::string("-"))
+        << " | " << fmt(r.misfit_before, 5) << " -> " << fmt(r.misfit_after, 5) << " | " << fmt(r.delta_criterion, 3) << " | ";
     auto list = [&](const std::vector<std::string>& v) {
       std::string t;
       for (const auto& x : v) t += (t.empty() ? "" : ", ") + x;

@@ -138,14 +138,16 @@ FitSummary summarize(const DatasetComparison& c) {
   f.stress_rmse_rel = c.stress_rmse_rel;
   f.noise = c.misfit.noise;
   f.n_replicates = c.experiments.empty() ? 0 : std::numeric_limits<int>::max();
-  double vol = 0.0;
-  int n_vol = 0;
+  double vol = 0.0, mod = 0.0;
+  int n_vol = 0, n_mod = 0;
   for (const auto& e : c.experiments) {
     f.experiments.push_back({e.id, e.misfit.chi2, e.misfit.n_bins, e.stress_rmse_rel});
     f.n_replicates = std::min(f.n_replicates, e.n_replicates);
     if (e.volumetric_rmse) vol += *e.volumetric_rmse * *e.volumetric_rmse, ++n_vol;
+    if (e.modulus.rel_error && std::isfinite(*e.modulus.rel_error)) mod += *e.modulus.rel_error * *e.modulus.rel_error, ++n_mod;
   }
   if (n_vol > 0) f.volumetric_rmse = std::sqrt(vol / n_vol);
+  if (n_mod > 0) f.modulus_rmse_rel = std::sqrt(mod / n_mod);
   return f;
 }
 
@@ -230,6 +232,7 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
     r.message = c.message;
     r.error_before = baseline.stress_rmse_rel;
     r.volumetric_error_before = baseline.volumetric_rmse;
+    r.modulus_error_before = baseline.modulus_rmse_rel;
     r.misfit_before = baseline.neg2_log_likelihood;
     if (r.ok && c.after.n_bins != n) {
       r.ok = false;
@@ -239,6 +242,7 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
     if (r.ok) {
       r.error_after = c.after.stress_rmse_rel;
       r.volumetric_error_after = c.after.volumetric_rmse;
+      r.modulus_error_after = c.after.modulus_rmse_rel;
       r.misfit_after = c.after.neg2_log_likelihood;
       r.criterion = information_criterion(c.after.neg2_log_likelihood, c.n_parameters, n, o.criterion);
       r.delta_criterion = s.baseline_criterion - r.criterion;
@@ -317,6 +321,10 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
                        ? ", the volumetric-strain RMSE from " + fmt("%.3g", 100 * *best.volumetric_error_before) +
                              " % to " + fmt("%.3g", 100 * *best.volumetric_error_after) + " % strain"
                        : std::string()) +
+                  (best.modulus_error_before && best.modulus_error_after
+                       ? ", the small-strain modulus error from " + fmt("%.3g", 100 * *best.modulus_error_before) +
+                             " % to " + fmt("%.3g", 100 * *best.modulus_error_after) + " %"
+                       : std::string()) +
                   ". It fixes " +
                   (best.fixes.empty() ? std::string("no experiment outright") : join(best.fixes)) + "; " +
                   (best.leaves.empty() ? std::string("every experiment is within noise after it")
@@ -380,6 +388,7 @@ json to_json(const FitSummary& f) {
           {"n_bins", f.n_bins},
           {"stress_rmse_rel", f.stress_rmse_rel},
           {"volumetric_rmse", f.volumetric_rmse ? json(*f.volumetric_rmse) : json(nullptr)},
+          {"modulus_rmse_rel", f.modulus_rmse_rel ? json(*f.modulus_rmse_rel) : json(nullptr)},
           {"n_replicates", f.n_replicates},
           {"noise_budget",
            {{"simulation_seeds", f.noise.simulation_seeds},
@@ -411,6 +420,8 @@ json to_json(const Selection& s) {
                        {"error_after", finite_or_null(r.error_after)},
                        {"volumetric_error_before", r.volumetric_error_before ? json(*r.volumetric_error_before) : json(nullptr)},
                        {"volumetric_error_after", r.volumetric_error_after ? json(*r.volumetric_error_after) : json(nullptr)},
+                       {"modulus_error_before", r.modulus_error_before ? json(*r.modulus_error_before) : json(nullptr)},
+                       {"modulus_error_after", r.modulus_error_after ? json(*r.modulus_error_after) : json(nullptr)},
                        {"misfit_before", r.misfit_before},
                        {"misfit_after", finite_or_null(r.misfit_after)},
                        {"criterion", finite_or_null(r.criterion)},

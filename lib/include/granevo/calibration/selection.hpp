@@ -41,6 +41,9 @@ struct FitSummary {
   double stress_rmse_rel = 0.0;
   /// sqrt(mean of volumetric_rmse^2) over the experiments that measured volumetric strain.
   std::optional<double> volumetric_rmse;
+  /// sqrt(mean of modulus_rel_error^2) over the experiments with a small-strain modulus on both
+  /// sides: the error an effect on contact elasticity changes most.
+  std::optional<double> modulus_rmse_rel;
   int n_replicates = 0;  ///< seeds per experiment (the smallest)
   NoiseBudget noise;
   std::vector<ExperimentFit> experiments;
@@ -117,6 +120,7 @@ struct RankedEffect {
   std::string message;
   double error_before = 0.0, error_after = 0.0;  ///< overall stress_rmse_rel
   std::optional<double> volumetric_error_before, volumetric_error_after;  ///< FitSummary::volumetric_rmse
+  std::optional<double> modulus_error_before, modulus_error_after;        ///< FitSummary::modulus_rmse_rel
   double misfit_before = 0.0, misfit_after = 0.0;  ///< -2 ln L
   double criterion = 0.0;        ///< +inf when failed
   double delta_criterion = 0.0;  ///< criterion(base) - criterion: > 0 is better than the base
