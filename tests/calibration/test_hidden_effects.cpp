@@ -5,12 +5,15 @@
 // gain >= 10 on held-out seeds, after charging for the parameter). A dataset without a
 // hidden effect must give "none resolved".
 //
-// Sizes (CI budget): 64 triangle trimers per experiment (the fewest the engine's 12 lateral
-// plates accept), compressed at 2 /s to 1.95 % strain; each lab curve is the mean of 4
-// packings (--measured-sample-factor 0.25, as for a lab sample larger than the simulated
-// one). Hidden effects: 4 pressures, 3 seeds to fit and 3 held-out seeds to judge, 3
-// candidates (the hidden effect and two plausible competitors) x 5 evaluations: ~256 engine
-// runs (~2 core-s each). Null case: 3 pressures, 2 + 2 seeds, 2 candidates: ~96 runs.
+// Sizes (CI budget). Friction and the null case: 64 triangle trimers per experiment (the
+// fewest the engine's 12 lateral plates accept), compressed at 2 /s to 1.95 % strain; each
+// lab curve is the mean of 4 packings (--measured-sample-factor 0.25, as for a lab sample
+// larger than the simulated one). Friction: 4 pressures, 3 seeds to fit and 3 held-out seeds
+// to judge, 3 candidates (the hidden effect and two plausible competitors) x 5 evaluations:
+// ~256 engine runs (~2 core-s each). Null case: 3 pressures, 2 + 2 seeds, 2 candidates: ~96
+// runs. The tangential spring changes only the elastic part of the curve, whose seed scatter
+// at 64 grains (20-40 % per packing in the first bin) hides it: 150 trimers and 16 lab
+// packings per curve (~210 runs of ~3 core-s).
 #include <catch2/catch.hpp>
 #include <cstdio>
 #include <filesystem>
@@ -37,7 +40,10 @@ ModelSpec base_model() {
 // Writes the synthetic dataset for `truth` and runs the diagnosis on it; returns diagnosis.json.
 struct Design {
   std::vector<double> pressures_Pa{40e3, 100e3, 200e3};
-  int seeds = 2;  ///< fitting seeds; as many held-out seeds judge
+  int seeds = 2;         ///< fitting seeds; as many held-out seeds judge
+  int particles = 64;    ///< trimers per packing, in the lab and in the model
+  int lab_samples = 4;   ///< packings averaged into each measured curve
+  int budget = 5;        ///< evaluations per candidate
 };
 
 json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std::string& candidates, std::uint64_t lab_seed,
@@ -61,12 +67,12 @@ json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std:
       e.shape = geometry::build_cluster(bp, 0.0025);
       e.angles = bp.angles();
       e.confining_pressure_Pa = p;
-      e.n_particles = 64;
+      e.n_particles = design.particles;
       e.strain_rate_per_s = 2.0;
       e.final_strain = 0.0195;
       spec.experiments.push_back(e);
     }
-    spec.measurement.samples = 4;
+    spec.measurement.samples = design.lab_samples;
     spec.measurement.seed = lab_seed;
     spec.measurement.stress_noise_Pa = 1000;
     spec.measurement.volumetric_noise = 2e-4;
@@ -75,8 +81,8 @@ json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std:
   // Only the dataset and the (effect-free) base model go to the diagnosis.
   io::write_json(dir / "base.json", to_json(base_model()));
   const auto r = testing::run_cli({"diagnose", (dir / "data").string(), "--model", (dir / "base.json").string(), "--out",
-                                   (dir / "out").string(), "--seeds", std::to_string(design.seeds), "--candidates", candidates, "--budget", "5",
-                                   "--measured-sample-factor", "0.25", "--no-plot", "--quiet"});
+                                   (dir / "out").string(), "--seeds", std::to_string(design.seeds), "--candidates", candidates,
+                                   "--budget", std::to_string(design.budget), "--measured-sample-factor", std::to_string(1.0 / design.lab_samples), "--no-plot", "--quiet"});
   INFO(r.out << r.err);
   REQUIRE(r.exit_code == 0);
   json d = io::read_json(dir / "out" / "diagnosis.json");
@@ -84,7 +90,8 @@ json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std:
   WARN(name << ": " << d["verdict"]["statement"].get<std::string>());
   for (const auto& e : d["ranking"])
     WARN("  " << e["effect"].get<std::string>() << " " << e["parameters"].dump() << " error " << e["error_before"] << " -> "
-              << e["error_after"] << ", delta BIC " << e["delta_criterion"]);
+              << e["error_after"] << ", modulus error " << e["modulus_error_before"] << " -> " << e["modulus_error_after"]
+              << ", delta BIC " << e["delta_criterion"]);
   // Kept for a look after a failure (the work folder is removed).
   fs::create_directories(fs::path(GRANEVO_BINARY_DIR) / "test-output");
   io::write_json(fs::path(GRANEVO_BINARY_DIR) / "test-output" / ("hidden_" + name + "_diagnosis.json"), d);
@@ -95,9 +102,10 @@ json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std:
 }  // namespace
 
 TEST_CASE("diagnose finds a hidden grain friction in engine-made data", "[dem][calibration][hidden]") {
-  // Cohesion mimics friction (both add strength); only their pressure dependence differs. With
-  // 3 pressures and 2 seeds friction ranked first by 0.96 in BIC (error 35.8 % -> 8.0 %,
-  // cohesion 14.7 %): "ambiguous". Four pressures and 3 seeds give the pressure trend and the
+  // Cohesion mimics friction: on linear springs its attraction is a fixed fraction of every
+  // contact force, so both add strength in proportion to the pressure (cohesion also softens
+  // the contacts). With 3 pressures and 2 seeds friction ranked first by 0.96 in BIC (error
+  // 35.8 % -> 8.0 %, cohesion 14.7 %): "ambiguous". Four pressures and 3 seeds give the pressure trend and the
   // noise estimate the separation needs.
   const ModelSpec truth = base_model().with({"friction", {{"coefficient", 0.4}}});
   Design design;
@@ -126,10 +134,10 @@ TEST_CASE("diagnose finds a hidden grain friction in engine-made data", "[dem][c
 // resolve it; kept as the target for larger packings.
 #ifdef GRANEVO_KNOWN_FAILING_TESTS
 TEST_CASE("diagnose finds a hidden grain cohesion in engine-made data", "[dem][calibration][hidden]") {
-  // Adhesion adds strength that does not scale with the confining pressure: large at 40 kPa,
-  // small at 200 kPa. Friction scales with it, so the pressure trend separates the two.
-  // With 2 + 2 seeds cohesion ranked first at 3.18e7 (truth 3e7) but its BIC gain was 8.3:
-  // the third seed pair sharpens the noise estimate, as for friction.
+  // With the linear springs, sjkr's attraction grows with the contact area, i.e. with the
+  // overlap: it is k / (2 Y) = 21 % of every elastic contact force at 3e7 (see
+  // cohesion.json), not a pressure-independent strength, so it looks like extra friction
+  // plus softer contacts and friction and rolling resistance nearly mimic it.
   const ModelSpec truth = base_model().with({"cohesion", {{"energy_density_J_per_m3", 3e7}}});
   Design design;
   design.pressures_Pa = {40e3, 80e3, 140e3, 200e3};
@@ -144,6 +152,35 @@ TEST_CASE("diagnose finds a hidden grain cohesion in engine-made data", "[dem][c
   CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == "cohesion"));
 }
 #endif
+
+TEST_CASE("diagnose finds a hidden soft tangential contact spring in engine-made data", "[dem][calibration][hidden]") {
+  // k_t / k_n = 0.06 instead of the stock 0.2: the packing is ~35 % softer at small strain,
+  // the peak, set by friction, barely moves. Competitors that also soften the response: Hertzian
+  // contacts (softer than the linear ones below the match pressure) and cohesion (softer
+  // normal contacts). At 64 grains and 4 lab packings the base model was within the noise
+  // (chi2 16 over 32 bins); 150 grains and 16 lab packings resolve it. Measured (12 Dec 2026):
+  // BIC gain 153, hertz 138 behind, ratio 0.085, modulus error 27.7 % -> 4.0 %, stress error
+  // 13 % -> 6.8 %; 300 engine runs, 0.32 core-hours, 12.7 min wall.
+  const ModelSpec truth = base_model().with({"tangential_stiffness_ratio", {{"ratio", 0.06}}});
+  Design design;
+  design.pressures_Pa = {50e3, 100e3, 150e3, 200e3};
+  design.seeds = 3;
+  design.particles = 150;
+  design.lab_samples = 16;
+  // With 5 evaluations the line search stopped at 0.107 (grid 0.05 / 0.525 / 1 and one
+  // parabolic step) and the modulus error fell only 27.7 % -> 16.6 %; two more steps refine it.
+  design.budget = 7;
+  const json d = diagnose_hidden("tangential", truth, "tangential_stiffness_ratio,hertz,cohesion", 6000, design);
+  const json& best = d["ranking"][0];
+  CHECK(best["effect"] == "tangential_stiffness_ratio");
+  CHECK(best["delta_criterion"].get<double>() >= 10.0);
+  // The error it should cut is the small-strain modulus's; the whole-curve stress error,
+  // dominated by the large-strain part the spring does not set, must not grow.
+  CHECK(best["modulus_error_after"].get<double>() < 0.6 * best["modulus_error_before"].get<double>());
+  CHECK(best["error_after"].get<double>() <= best["error_before"].get<double>());
+  CHECK(best["parameters"]["ratio"].get<double>() < 0.15);  // well below the stock 0.2
+  CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == "tangential_stiffness_ratio"));
+}
 
 // Not compiled unless GRANEVO_KNOWN_FAILING_TESTS is defined, so CI stays green without a
 // test that cannot fail.
