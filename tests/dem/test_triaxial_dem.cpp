@@ -77,6 +77,23 @@ TEST_CASE("a triangle-trimer packing is free of interlocked clumps", "[dem]") {
   CHECK(r.max_overlap_ratio > 0.0);
 }
 
+TEST_CASE("polydisperse clumps: three size classes of a trimer pack and compress", "[dem]") {
+  // LIGGGHTS wants one multisphere body type per template; with one shared type every
+  // polydisperse clump run failed ("multisphere template types have to be unique").
+  TriaxialProtocol p = quick_protocol(100, 0.002);
+  p.particles.size_distribution = {{0.8, 1.0 / 3}, {1.0, 1.0 / 3}, {1.2, 1.0 / 3}};
+  RunOptions o;
+  o.run_dir = dem_run_dir("polydisperse");
+  const TriaxialResult r = run_triaxial(Particle::from_shape("tri"), p, 7, o);
+  INFO(r.message);
+  REQUIRE(r.ok());  // the run also checks every grown radius is R x one of the scales
+  CHECK(r.consolidation_stress_error < 0.02);
+  CHECK(r.youngs_modulus_Pa > 1e6);
+  const std::string deck = io::read_text(o.run_dir / "deck");
+  for (const char* t : {"pts1 all particletemplate/multisphere", "pts3 all particletemplate/multisphere", " type 3 mass "})
+    CHECK(deck.find(t) != std::string::npos);
+}
+
 TEST_CASE("interlocked packings are rejected, not measured", "[dem]") {
   // Grown from 0.35 R a sphere fits through a triangle's central hole (possible below
   // 0.577 R): a tight overlap limit must catch what that does.

@@ -329,7 +329,8 @@ TemplateContext triaxial_context(const DeckInputs& in) {
                            .set("mass_kg", body.mass)
                            .set("inertia", vec_text({I(0, 0), I(0, 1), I(0, 2), I(1, 1), I(1, 2), I(2, 2)}))
                            .set("radius_m", f0 * R * s.scale)
-                           .set("weight", s.mass_fraction));
+                           .set("weight", s.mass_fraction)
+                           .set("body_type", static_cast<int>(k + 1)));
   }
   t.set("n_templates", static_cast<int>(p.particles.size_distribution.size()));
   t.set("density_kg_per_m3", p.particles.density_kg_per_m3);
