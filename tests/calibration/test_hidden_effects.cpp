@@ -13,7 +13,7 @@
 // ~256 engine runs (~2 core-s each). Null case: 3 pressures, 2 + 2 seeds, 2 candidates: ~96
 // runs. The tangential spring changes only the elastic part of the curve, whose seed scatter
 // at 64 grains (20-40 % per packing in the first bin) hides it: 150 trimers and 16 lab
-// packings per curve (~210 runs of ~3 core-s).
+// packings per curve (~300 runs of ~3.5 core-s).
 #include <catch2/catch.hpp>
 #include <cstdio>
 #include <filesystem>
