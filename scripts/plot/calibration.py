@@ -9,6 +9,7 @@
 import json
 import math
 import sys
+import textwrap
 
 import matplotlib
 
@@ -76,7 +77,7 @@ def overlay(data, out):
             axes[r * 2 + 1][c].axis("off")
     fig.suptitle("%s: measured (dots) vs simulated mean +- 1 seed-to-seed sd (band) and each seed (thin)" % data["dataset"],
                  fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.98))  # leave the suptitle its own line
     fig.savefig(out, dpi=110)
 
 
@@ -115,17 +116,28 @@ def ranking(data, out):
     rank = data.get("ranking", [])
     names = [r["effect"] for r in rank]
     delta = [r["delta_criterion"] if r.get("delta_criterion") is not None else 0.0 for r in rank]
-    fig, ax = plt.subplots(figsize=(7, 0.45 * len(names) + 1.6))
+    fig, ax = plt.subplots(figsize=(7.5, 0.45 * len(names) + 2.2))
     y = list(range(len(names)))[::-1]
     cols = ["tab:green" if d >= 10 else ("tab:orange" if d > 0 else "tab:grey") for d in delta]
     ax.barh(y, delta, color=cols)
+    # One candidate far below the base (a grid that overshoots) would squash the rest: a
+    # symmetric log axis keeps the threshold region readable; every bar is labelled.
+    wide = bool(delta) and max(abs(d) for d in delta) > 200
+    if wide:
+        ax.set_xscale("symlog", linthresh=10)
+    for yi, d in zip(y, delta):
+        ax.text(d, yi, " %.3g " % d, va="center", ha="left" if d >= 0 else "right", fontsize=7)
     ax.set_yticks(y)
     ax.set_yticklabels(names, fontsize=8)
     ax.axvline(10, color="k", ls="--", lw=0.8)
     ax.axvline(0, color="k", lw=0.6)
+    lo, hi = ax.get_xlim()
+    grow = 6.0 if wide else 1.3  # room for the labels
+    ax.set_xlim(lo * grow if lo < 0 else lo, hi * grow if hi > 0 else hi)
     ax.set_xlabel("delta %s vs the base model (> 10: very strong evidence)" % data.get("criterion", "BIC"), fontsize=8)
     verdict = data.get("verdict", {}).get("statement", "")
-    ax.set_title(verdict[:110] + ("..." if len(verdict) > 110 else ""), fontsize=8)
+    short = verdict if len(verdict) <= 300 else verdict[:297] + "..."
+    ax.set_title("\n".join(textwrap.wrap(short, 110)), fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
 
