@@ -99,27 +99,35 @@ json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std:
   return d;
 }
 
+// What every hidden-effect case asserts: the hidden effect ranks first, beats the base model
+// beyond the noise (BIC gain >= 10 after its parameter charge), and the verdict names no
+// other effect (resolved as this one, or no winner). Returns the best entry for the case's
+// own checks.
+const json& check_ranked_first(const json& d, const std::string& effect) {
+  const json& best = d["ranking"][0];
+  CHECK(best["effect"] == effect);
+  CHECK(best["delta_criterion"].get<double>() >= 10.0);
+  CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == effect));
+  return best;
+}
+
 }  // namespace
 
 TEST_CASE("diagnose finds a hidden grain friction in engine-made data", "[dem][calibration][hidden]") {
   // Cohesion mimics friction: on linear springs its attraction is a fixed fraction of every
   // contact force, so both add strength in proportion to the pressure (cohesion also softens
   // the contacts). With 3 pressures and 2 seeds friction ranked first by 0.96 in BIC (error
-  // 35.8 % -> 8.0 %, cohesion 14.7 %): "ambiguous". Four pressures and 3 seeds give the pressure trend and the
-  // noise estimate the separation needs.
+  // 35.8 % -> 8.0 %, cohesion 14.7 %): "ambiguous". Four pressures and 3 seeds give the
+  // pressure trend and the noise estimate the separation needs.
   const ModelSpec truth = base_model().with({"friction", {{"coefficient", 0.4}}});
   Design design;
   design.pressures_Pa = {40e3, 80e3, 140e3, 200e3};
   design.seeds = 3;
   const json d = diagnose_hidden("friction", truth, "friction,cohesion,rolling_resistance", 1000, design);
-  const json& best = d["ranking"][0];
-  CHECK(best["effect"] == "friction");
-  CHECK(best["delta_criterion"].get<double>() >= 10.0);
+  const json& best = check_ranked_first(d, "friction");
   CHECK(best["error_after"].get<double>() < 0.8 * best["error_before"].get<double>());
   CHECK(best["parameters"]["coefficient"].get<double>() > 0.3);
   CHECK(best["parameters"]["coefficient"].get<double>() < 0.55);
-  // Never a wrong winner: resolved as friction, or no winner named.
-  CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == "friction"));
 }
 
 // KNOWN FAILING on the engine merged 12 Dec 2026, so hidden ("[.]": run it by name): matched
@@ -143,13 +151,10 @@ TEST_CASE("diagnose finds a hidden grain cohesion in engine-made data", "[dem][c
   design.pressures_Pa = {40e3, 80e3, 140e3, 200e3};
   design.seeds = 3;
   const json d = diagnose_hidden("cohesion", truth, "cohesion,friction,rolling_resistance", 4000, design);
-  const json& best = d["ranking"][0];
-  CHECK(best["effect"] == "cohesion");
-  CHECK(best["delta_criterion"].get<double>() >= 10.0);
+  const json& best = check_ranked_first(d, "cohesion");
   CHECK(best["error_after"].get<double>() < 0.8 * best["error_before"].get<double>());
   CHECK(best["parameters"]["energy_density_J_per_m3"].get<double>() > 1e7);
   CHECK(best["parameters"]["energy_density_J_per_m3"].get<double>() <= 5e7);
-  CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == "cohesion"));
 }
 #endif
 
@@ -171,15 +176,12 @@ TEST_CASE("diagnose finds a hidden soft tangential contact spring in engine-made
   // parabolic step) and the modulus error fell only 27.7 % -> 16.6 %; two more steps refine it.
   design.budget = 7;
   const json d = diagnose_hidden("tangential", truth, "tangential_stiffness_ratio,hertz,cohesion", 6000, design);
-  const json& best = d["ranking"][0];
-  CHECK(best["effect"] == "tangential_stiffness_ratio");
-  CHECK(best["delta_criterion"].get<double>() >= 10.0);
+  const json& best = check_ranked_first(d, "tangential_stiffness_ratio");
   // The error it should cut is the small-strain modulus's; the whole-curve stress error,
   // dominated by the large-strain part the spring does not set, must not grow.
   CHECK(best["modulus_error_after"].get<double>() < 0.6 * best["modulus_error_before"].get<double>());
   CHECK(best["error_after"].get<double>() <= best["error_before"].get<double>());
   CHECK(best["parameters"]["ratio"].get<double>() < 0.15);  // well below the stock 0.2
-  CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == "tangential_stiffness_ratio"));
 }
 
 // Not compiled unless GRANEVO_KNOWN_FAILING_TESTS is defined, so CI stays green without a
@@ -198,13 +200,10 @@ TEST_CASE("diagnose finds hidden Hertzian contacts in engine-made data", "[dem][
   design.pressures_Pa = {40e3, 80e3, 140e3, 200e3};
   design.seeds = 3;
   const json d = diagnose_hidden("hertz", truth, "hertz,tangential_stiffness_ratio,friction", 2000, design);
-  const json& best = d["ranking"][0];
-  CHECK(best["effect"] == "hertz");
-  CHECK(best["delta_criterion"].get<double>() >= 10.0);
+  const json& best = check_ranked_first(d, "hertz");
   CHECK(best["error_after"].get<double>() < best["error_before"].get<double>());
   CHECK(best["parameters"]["match_pressure_Pa"].get<double>() >= 1e5);
   CHECK(best["parameters"]["match_pressure_Pa"].get<double>() <= 1e6);
-  CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == "hertz"));
 }
 #endif
 
