@@ -130,11 +130,6 @@ TEST_CASE("diagnose finds a hidden grain friction in engine-made data", "[dem][c
   CHECK(best["parameters"]["coefficient"].get<double>() < 0.55);
 }
 
-// KNOWN FAILING on the engine merged 12 Dec 2026, so hidden ("[.]": run it by name): matched
-// at 600 kPa the base model is already within the noise (base error 7.5 %, chi2 9.2 / 32
-// bins) and friction ranks first with no gain; matched at 300 kPa hertz ranked first with
-// 2.998e5 but a BIC gain of -3. Linear vs Hertzian contacts barely change these 64-grain
-// monotonic curves; the second hidden effect still has to be demonstrated (see the report).
 // Known failing at CI sizes (compiled only with GRANEVO_KNOWN_FAILING_TESTS): with 2 + 2 seeds
 // cohesion ranked first and was fitted at 3.18e7 for a true 3e7, but its BIC gain was 8.3
 // (< 10) and the error fell only 17.5 % -> 14.5 %; with 3 + 3 seeds rolling resistance edged
