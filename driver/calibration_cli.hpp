@@ -38,6 +38,17 @@ struct CalibrationArgs {
   int validation_seeds = -1;  ///< -1: as many as --seeds; 0: none
   std::string minimiser = "auto";
   std::string criterion = "bic";
+  // diagnose: the strategy and its staged screening design
+  std::string strategy = "staged";
+  bool estimate = false;
+  bool json = false;
+  double screen_fraction = 1.0 / 3.0;
+  int screen_seeds = 2;
+  int screen_points = 2;
+  bool no_subset = false;
+  int refinements = 2;
+  int max_refined = 0;
+  bool no_pairs = false;
 };
 
 /// --model, --out, --seeds, --seed, --jobs, --effects, --measured-sample-factor, --timeout,

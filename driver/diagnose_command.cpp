@@ -1,6 +1,9 @@
 // `granevo diagnose DATASET [--model MODEL.json] --out DIR`: calibrate every candidate effect
 // on top of the model, rank them with an information criterion and give the verdict
 // (diagnosis.json, report.md, ranking.png, overlay.png, models/EFFECT.json).
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
 #include <iostream>
 
 #include "calibration_cli.hpp"
@@ -32,6 +35,39 @@ std::string step_line(const calibration::ParameterSpace& space, const calibratio
          (s.ok ? "stress error " + percent(s.stress_rmse_rel) + ", " + misfit : "failed: " + s.message);
 }
 
+// Core-seconds of one engine run, for the plan and the ETA: spheres x steps x the engine's
+// cost per sphere-step (0.3 us on the development machine; GRANEVO_US_PER_SPHERE_STEP
+// overrides it) plus a fixed start-up cost. Steps: radius growth, consolidation (measured:
+// ~7,500 steps at 200 clumps, ~13,800 at 2,000) and the compression to the final strain.
+calibration::RunCostModel provisional_cost_model(const CalibrationSession& s) {
+  double us = 0.3;
+  if (const char* v = std::getenv("GRANEVO_US_PER_SPHERE_STEP"); v && *v) us = std::atof(v);
+  const auto* sim = s.simulator.get();
+  return [sim, us](const calibration::Experiment& e, const calibration::ModelSpec& m) {
+    dem::TriaxialProtocol p;
+    try {
+      p = sim->protocol_for(e, m);
+    } catch (const std::exception&) {
+      return 0.0;
+    }
+    const double spheres = static_cast<double>(e.n_particles) * static_cast<double>(std::max<std::size_t>(1, e.shape.centers.size()));
+    const double dt = p.timestep();
+    const double consolidation = 7500.0 * std::pow(std::max(1, e.n_particles) / 200.0, 0.26);
+    const double shear = p.loading.final_strain / (p.loading.strain_rate_per_s * dt);
+    const double steps = p.packing.growth_steps + consolidation + shear;
+    return 0.3 + us * 1e-6 * spheres * steps;
+  };
+}
+
+std::string duration_text(double s) {
+  char b[48];
+  if (!(s >= 0.0) || !std::isfinite(s)) return "?";
+  if (s < 90.0) std::snprintf(b, sizeof b, "%.0f s", s);
+  else if (s < 5400.0) std::snprintf(b, sizeof b, "%.0f min", s / 60.0);
+  else std::snprintf(b, sizeof b, "%.1f h", s / 3600.0);
+  return b;
+}
+
 int run_diagnose(const CalibrationArgs& a) {
   if (a.budget < 1) throw InputError("--budget", "must be >= 1 (evaluations per candidate)", std::to_string(a.budget));
   const calibration::Minimiser minimiser = make_cli_minimiser(a);
@@ -55,6 +91,14 @@ int run_diagnose(const CalibrationArgs& a) {
   if (candidates.empty()) throw InputError("--candidates", "leave no effect to test (all are in the model)", "none");
 
   calibration::DiagnosisOptions o;
+  o.strategy = calibration::parse_strategy(a.strategy, "--strategy");
+  o.staged.screening.particle_fraction = a.screen_fraction;
+  o.staged.screening.seeds = a.screen_seeds;
+  o.staged.screening.points = a.screen_points;
+  o.staged.screening.pressure_subset = !a.no_subset;
+  o.staged.refinements = a.refinements;
+  o.staged.max_refined = a.max_refined;
+  o.staged.forward = !a.no_pairs;
   o.calibration.evaluation = s.evaluation;
   o.calibration.budget = a.budget;
   const int n_validation = a.validation_seeds < 0 ? a.seeds : a.validation_seeds;
@@ -69,6 +113,28 @@ int run_diagnose(const CalibrationArgs& a) {
   o.calibration.on_step = [&](const std::string& effects, const calibration::CalibrationStep& step) {
     const calibration::ParameterSpace space({s.bound_library.get(effects)});
     progress(a, "diagnose", "  " + effects + " " + step_line(space, step));
+  };
+  // The plan, before the first run.
+  const calibration::DiagnosisPlan plan =
+      calibration::plan_diagnosis(*s.simulator, s.dataset, s.model, candidates, o, provisional_cost_model(s), a.jobs);
+  io::write_json(s.out / "plan.json", calibration::to_json(plan));
+  if (a.estimate) {
+    if (a.json) std::cout << calibration::to_json(plan).dump(2) << "\n";
+    else std::cout << calibration::plan_text(plan);
+    return 0;
+  }
+  if (!a.quiet) std::cerr << calibration::plan_text(plan);
+  const auto started = std::chrono::steady_clock::now();
+  o.on_progress = [&](const calibration::DiagnosisProgress& p) {
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const double planned = p.core_seconds <= plan.core_seconds ? plan.core_seconds : plan.core_seconds_max;
+    const double rate = wall > 0.0 ? p.core_seconds / wall : 0.0;
+    const double eta = rate > 0.0 ? std::max(0.0, planned - p.core_seconds) / rate : -1.0;
+    char line[256];
+    std::snprintf(line, sizeof line, "stage %s%s%s: %d / %d runs planned (<= %d), %.3f core-h spent, ETA %s", p.stage.c_str(),
+                  p.candidate.empty() ? "" : ", ", p.candidate.c_str(), p.runs_done, plan.runs, plan.runs_max,
+                  p.core_seconds / 3600.0, duration_text(eta).c_str());
+    progress(a, "diagnose", line);
   };
   progress(a, "diagnose", "dataset " + s.dataset.name + ": " + std::to_string(s.dataset.experiments.size()) +
                               " experiments x " + std::to_string(s.seeds.size()) + " seeds, " +
@@ -88,6 +154,7 @@ int run_diagnose(const CalibrationArgs& a) {
   const auto counters = s.simulator->counters();
   j["engine"] = {{"runs", counters.runs}, {"cache_hits", counters.cache_hits}, {"failures", counters.failures},
                  {"core_seconds", counters.core_seconds}, {"core_hours", counters.core_seconds / 3600.0}};
+  j["plan"] = calibration::to_json(plan);
   io::write_json(s.out / "diagnosis.json", j);
   io::write_text(s.out / "report.md", calibration::diagnosis_report(s.dataset, s.model, d));
   if (!d.ok) {
@@ -95,8 +162,13 @@ int run_diagnose(const CalibrationArgs& a) {
     return 1;
   }
   fs::create_directories(s.out / "models");
+  auto joined = [](const std::vector<std::string>& v) {
+    std::string n;
+    for (const auto& x : v) n += (n.empty() ? "" : "+") + x;
+    return n;
+  };
   for (const auto& c : d.calibrations)
-    if (c.ok && !c.effects.empty()) io::write_json(s.out / "models" / (c.effects.front() + ".json"), calibration::to_json(c.model));
+    if (c.ok && !c.effects.empty()) io::write_json(s.out / "models" / (joined(c.effects) + ".json"), calibration::to_json(c.model));
   // Overlay: the base model and the top-ranked candidate.
   // (On the held-out seeds when there are any: those are the numbers the ranking used.)
   const bool held_out = !d.validation_seeds.empty();
@@ -104,8 +176,9 @@ int run_diagnose(const CalibrationArgs& a) {
   if (!d.selection.ranking.empty() && d.selection.ranking.front().ok)
     for (std::size_t i = 0; i < d.calibrations.size(); ++i) {
       const auto& c = d.calibrations[i];
-      if (c.ok && !c.effects.empty() && c.effects.front() == d.selection.ranking.front().effect)
-        models.push_back({"+ " + c.effects.front(), held_out ? &d.validations[i] : &c.after});
+      if (c.ok && !c.effects.empty() && joined(c.effects) == d.selection.ranking.front().effect &&
+          (!held_out || (i < d.validations.size() && d.validations[i].ok)))
+        models.push_back({"+ " + joined(c.effects), held_out ? &d.validations[i] : &c.after});
     }
   io::write_json(s.out / "overlay.json", calibration::overlay_json(s.dataset, models, &d.failures));
   if (!a.no_plot) {
@@ -121,6 +194,10 @@ int run_diagnose(const CalibrationArgs& a) {
   int rank = 0;
   for (const auto& r : sel.ranking) {
     std::cout << "  " << ++rank << ". " << r.effect << ": ";
+    if (r.status == "screened_out") {
+      std::cout << "screened out, delta <= " << (r.optimistic_delta ? *r.optimistic_delta : 0.0) << " (" << r.message << ")\n";
+      continue;
+    }
     if (!r.ok) {
       std::cout << "failed (" << r.message << ")\n";
       continue;
@@ -149,6 +226,20 @@ void add_diagnose_command(CLI::App& app) {
   cmd->add_option("--budget", a->budget, "Evaluations per candidate (default 8)");
   cmd->add_option("--minimiser", a->minimiser, "auto (1-D search for one parameter, CMA-ES for more), cmaes or line");
   cmd->add_option("--criterion", a->criterion, "bic (default) or aicc");
+  cmd->add_option("--strategy", a->strategy,
+                  "staged (default: screen every candidate cheaply, fit only those that can decide the verdict) or "
+                  "exhaustive (fit every candidate with --budget evaluations)");
+  cmd->add_flag("--estimate", a->estimate, "Print the run plan (runs, core-hours, wall time per stage) and exit");
+  cmd->add_flag("--json", a->json, "With --estimate: the plan as JSON");
+  cmd->add_option("--screen-fraction", a->screen_fraction,
+                  "Staged: screening packings have this fraction of each experiment's particles (default 1/3, at least 64)");
+  cmd->add_option("--screen-seeds", a->screen_seeds, "Staged: seeds per screening evaluation (default 2)");
+  cmd->add_option("--screen-points", a->screen_points, "Staged: screened values per parameter, 1 or 2 (default 2)");
+  cmd->add_flag("--screen-all-pressures", a->no_subset,
+                "Staged: screen every experiment (default: per shape the lowest, a middle and the highest pressure)");
+  cmd->add_option("--refinements", a->refinements, "Staged: full-design evaluations per refined candidate (default 2)");
+  cmd->add_option("--max-refined", a->max_refined, "Staged: refine at most this many candidates (default 0: no limit)");
+  cmd->add_flag("--no-pairs", a->no_pairs, "Staged: do not try the best effect plus each other one");
   cmd->add_option("--validation-seeds", a->validation_seeds,
                   "Held-out seeds on which the fitted candidates are judged (default: as many as --seeds; 0: judge on the "
                   "fitting seeds)");

@@ -1,6 +1,7 @@
 granevo_add_tests(calibration
   SOURCES test_stats.cpp test_curve.cpp test_dataset.cpp test_comparison.cpp test_locate.cpp test_effect.cpp
-          test_selection.cpp test_diagnosis.cpp test_effect_fragment.cpp test_minimiser.cpp
+          test_selection.cpp test_diagnosis.cpp test_effect_fragment.cpp test_minimiser.cpp test_response.cpp
+          test_staged_diagnosis.cpp
   LIBS granevo::calibration)
 # With the DEM module: the built-in effects as the LIGGGHTS simulator applies them (unit), the
 # engine runs and the hidden-effect diagnoses ([dem]), the commands.

@@ -62,6 +62,16 @@ public:
   double strain_step = 0.0005;
   std::set<std::uint64_t> failing_seeds;
   int calls = 0;
+  /// Seed scatter grows as sqrt(300 / n_particles) (a packing's scatter variance ~ 1/size),
+  /// and the modulus is biased by size_bias x (300 / n - 1): smaller "packings" for the
+  /// staged diagnosis's screening design behave like smaller packings.
+  bool size_effects = false;
+  double size_bias = 0.05;
+  /// Effects whose parameters change the "packing" (the seed's factors are redrawn for every
+  /// parameter value), like an effect applied while the packing is made; the others act
+  /// on the same packing (perfect common random numbers).
+  std::set<std::string> repacking_effects;
+  long runs = 0;  ///< replicate curves made
 
   Simulation simulate(const Experiment& x, const ModelSpec& model, const std::vector<std::uint64_t>& seeds) override {
     ++calls;
@@ -78,15 +88,24 @@ public:
     const double amp = p("pressure_stiffening", "amplitude", 0.0), ex = p("pressure_stiffening", "exponent", 1.0);
     const double last = x.curve.axial_strain.empty() ? 0.04 : std::max(0.04, x.curve.axial_strain.back());
     Simulation sim;
+    const double size = size_effects ? 300.0 / std::max(1, x.n_particles) : 1.0;
+    const double sd = seed_sd * std::sqrt(size);
+    std::uint64_t repack = 0;
+    for (const auto& e : model.effects)
+      if (repacking_effects.count(e.effect))
+        for (const auto& [name, v] : e.parameters) repack ^= std::hash<double>{}(v) + std::hash<std::string>{}(name);
     for (auto seed : seeds) {
       if (failing_seeds.count(seed)) {
         sim.failures.push_back({seed, "deliberate failure"});
         continue;
       }
-      std::mt19937_64 rng(seed * 1000003ULL + std::hash<std::string>{}(x.id));
+      ++runs;
+      std::mt19937_64 rng(seed * 1000003ULL + std::hash<std::string>{}(x.id) +
+                          (size_effects ? static_cast<std::uint64_t>(x.n_particles) * 7919ULL : 0ULL) + repack);
       std::normal_distribution<double> n01(0.0, 1.0);
-      const double fe = 1.0 + seed_sd * n01(rng), fq = 1.0 + seed_sd * n01(rng), fd = 1.0 + 2.0 * seed_sd * n01(rng);
-      const double e_mod = 25e6 * std::sqrt(pc / 85e3) * fe * (1.0 + stiff) * (1.0 + amp * (std::pow(pc / 85e3, ex) - 1.0));
+      const double fe = 1.0 + sd * n01(rng), fq = 1.0 + sd * n01(rng), fd = 1.0 + 2.0 * sd * n01(rng);
+      const double bias = size_effects ? 1.0 + size_bias * (size - 1.0) : 1.0;
+      const double e_mod = 25e6 * bias * std::sqrt(pc / 85e3) * fe * (1.0 + stiff) * (1.0 + amp * (std::pow(pc / 85e3, ex) - 1.0));
       const double qu = 1.2 * pc * fq * (1.0 + strong);
       Curve c;
       const int n = static_cast<int>(std::ceil(last * 1.0001 / strain_step));

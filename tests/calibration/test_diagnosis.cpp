@@ -11,8 +11,11 @@ using namespace granevo::calibration;
 
 namespace {
 
+// The exhaustive strategy (every candidate calibrated with the minimiser); the staged one
+// has its own tests (test_staged_diagnosis.cpp).
 DiagnosisOptions options() {
   DiagnosisOptions o;
+  o.strategy = DiagnosisStrategy::Exhaustive;
   o.calibration.evaluation.seeds = {1, 2, 3, 4, 5, 6};
   o.calibration.budget = 30;
   return o;

@@ -80,7 +80,7 @@ TEST_CASE("a true one-parameter effect beats a two-parameter one with the same f
   CHECK(s.verdict.recommendations[0].reason.find("two_param") != std::string::npos);
 }
 
-TEST_CASE("a clear winner is resolved, with the experiments it fixes and leaves", "[unit][calibration]") {
+TEST_CASE("a clear winner that leaves experiments beyond noise only partially explains", "[unit][calibration]") {
   const FitSummary base = fit(400.0, 300.0);
   CandidateFit good = candidate("rolling", 1, 320.0, 60.0, {"peak_stress"});
   // It fixes e0..e5 (chi2 37.5 -> 5 on 6 bins) and leaves e6, e7 beyond noise.
@@ -94,23 +94,63 @@ TEST_CASE("a clear winner is resolved, with the experiments it fixes and leaves"
   CHECK(s.ranking[1].effect == "hertz");
   CHECK(s.ranking[2].effect == "damping");
   CHECK_FALSE(s.ranking[2].ok);
-  CHECK(s.verdict.resolved);
-  CHECK(s.verdict.effect == "rolling");
-  CHECK(s.verdict.kind == "resolved");
+  // e6 and e7 stay beyond noise: "resolved" would claim more than the data say.
+  CHECK_FALSE(s.verdict.resolved);
+  CHECK(s.verdict.kind == "partially_explains");
   const auto& r = s.ranking[0];
   CHECK(r.fixes == std::vector<std::string>{"e0", "e1", "e2", "e3", "e4", "e5"});
   CHECK(r.leaves == std::vector<std::string>{"e6", "e7"});
   CHECK(r.experiments[6].change == ExperimentChange::Improved);
-  CHECK(s.verdict.statement.find("rolling is resolved") == 0);
+  CHECK(s.verdict.statement.find("No effect is resolved: rolling partially explains the misfit") == 0);
   CHECK(s.verdict.statement.find("the stress error goes from 10 % to 5 %") != std::string::npos);
-  CHECK(s.verdict.statement.find("still beyond noise: e6, e7") != std::string::npos);
+  CHECK(s.verdict.statement.find("leaves beyond noise: e6, e7") != std::string::npos);
   const auto j = to_json(s);
   CHECK(j["ranking"][0]["effect"] == "rolling");
   CHECK(j["ranking"][0]["error_before"].get<double>() == Approx(0.1));
   CHECK(j["ranking"][0]["error_after"].get<double>() == Approx(0.05));
   CHECK(j["ranking"][0]["criterion"].get<double>() == Approx(320.0 + std::log(48.0)));
   CHECK(j["ranking"][2]["criterion"].is_null());
-  CHECK(j["verdict"]["effect"] == "rolling");
+  CHECK(j["verdict"]["effect"].is_null());
+}
+
+TEST_CASE("a clear winner that brings every experiment within noise is resolved", "[unit][calibration]") {
+  const FitSummary base = fit(400.0, 300.0);
+  CandidateFit good = candidate("rolling", 1, 320.0, 40.0, {"peak_stress"});
+  for (auto& e : good.after.experiments) e.chi2 = 5.0;
+  const Selection s = select_effect(base, {candidate("hertz", 1, 380.0, 250.0), good}, rich_coverage());
+  CHECK(s.verdict.resolved);
+  CHECK(s.verdict.effect == "rolling");
+  CHECK(s.verdict.kind == "resolved");
+  CHECK(s.verdict.statement.find("rolling is resolved") == 0);
+  CHECK(s.verdict.statement.find("every experiment is within noise after it") != std::string::npos);
+  CHECK(s.dispersion == 1.0);  // the winner fits: no discrepancy scaling
+}
+
+TEST_CASE("a winner that raises the stress or modulus error is not resolved", "[unit][calibration]") {
+  // Issue 13's case: a big misfit gain from volumetric strain alone while the stress error
+  // (26.8 % -> 32.3 %) and the modulus error (25.9 % -> 30.0 %) grow.
+  FitSummary base = fit(2400.0, 2000.0, 8, 0.268);
+  base.modulus_rmse_rel = 0.259;
+  base.chi2_by_observable = {{"stress", 600.0}, {"volumetric_strain", 1400.0}};
+  CandidateFit rolling = candidate("rolling", 1, 1630.0, 1230.0, {"volumetric_strain"});
+  rolling.after.stress_rmse_rel = 0.323;
+  rolling.after.modulus_rmse_rel = 0.300;
+  rolling.after.chi2_by_observable = {{"stress", 650.0}, {"volumetric_strain", 580.0}};
+  for (auto& e : rolling.after.experiments) e.chi2 = 1230.0 / 8;
+  CandidateFit cohesion = candidate("cohesion", 1, 1900.0, 1500.0);
+  cohesion.after.stress_rmse_rel = 0.28;
+  const Selection s = select_effect(base, {rolling, cohesion}, rich_coverage());
+  INFO(s.verdict.statement);
+  CHECK_FALSE(s.verdict.resolved);
+  CHECK(s.verdict.kind == "no_candidate_explains_misfit");
+  // The model discrepancy: the best model's chi2 per degree of freedom divides every gain.
+  CHECK(s.dispersion == Approx(1230.0 / 47.0));
+  CHECK(s.ranking[0].delta_criterion == Approx(770.0 / (1230.0 / 47.0) - std::log(48.0)));
+  CHECK(s.ranking[0].raises_stress_error);
+  CHECK(s.ranking[0].raises_modulus_error);
+  CHECK(s.ranking[0].gain_from == "volumetric_strain");
+  CHECK(s.verdict.statement.find("raises the stress error and raises the small-strain modulus error") != std::string::npos);
+  CHECK(s.verdict.statement.find("volumetric_strain") != std::string::npos);
 }
 
 TEST_CASE("improvements within the noise give 'none resolved' and no winner", "[unit][calibration]") {

@@ -290,8 +290,7 @@ Misfit finish_misfit(const MisfitFeatures& x, const ExperimentNoise& noise, cons
   const Eigen::MatrixXd& s = noise.replicate_covariance;
   const double c = options.measured_sample_variance_factor;
   const int k = std::max(noise.n_replicates, 1);
-  Eigen::MatrixXd sigma = (1.0 / k + c) * s;
-  sigma.diagonal() += noise.measurement_variance + noise.floor_variance;
+  const Eigen::MatrixXd sigma = misfit_covariance(noise, options);
 
   const Eigen::LDLT<Eigen::MatrixXd> ldlt(sigma);
   m.chi2 = x.residual.dot(ldlt.solve(x.residual));
@@ -380,6 +379,24 @@ std::vector<ExperimentNoise> group_noise(const std::vector<const MisfitFeatures*
 }
 
 }  // namespace
+
+FeatureSamples feature_samples(const Experiment& experiment, const SimulatedBand& band, const MisfitOptions& options) {
+  const MisfitFeatures x = misfit_features(experiment, band, options);
+  FeatureSamples out;
+  out.keys = x.keys;
+  out.samples = x.samples;
+  out.scale = x.scale;
+  out.measured.resize(static_cast<Eigen::Index>(x.bins.size()));
+  for (std::size_t f = 0; f < x.bins.size(); ++f) out.measured(static_cast<Eigen::Index>(f)) = x.bins[f].measured;
+  return out;
+}
+
+Eigen::MatrixXd misfit_covariance(const ExperimentNoise& noise, const MisfitOptions& options) {
+  const int k = std::max(noise.n_replicates, 1);
+  Eigen::MatrixXd sigma = (1.0 / k + options.measured_sample_variance_factor) * noise.replicate_covariance;
+  sigma.diagonal() += noise.measurement_variance + noise.floor_variance;
+  return sigma;
+}
 
 const ExperimentNoise* NoiseModel::find(const std::string& id) const {
   for (const auto& e : experiments)

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "granevo/error.hpp"
+#include "staged_diagnosis.hpp"
 
 namespace granevo::calibration {
 
@@ -134,7 +135,24 @@ CalibrationResult calibrate(ExperimentSimulator& simulator, const Dataset& datas
   return r;
 }
 
+std::string to_string(DiagnosisStrategy s) { return s == DiagnosisStrategy::Staged ? "staged" : "exhaustive"; }
+
+DiagnosisStrategy parse_strategy(const std::string& name, const std::string& where) {
+  if (name == "staged") return DiagnosisStrategy::Staged;
+  if (name == "exhaustive") return DiagnosisStrategy::Exhaustive;
+  throw InputError(where, "must be \"staged\" or \"exhaustive\"", "\"" + name + "\"");
+}
+
+void ScreeningDesign::validate() const {
+  if (!(particle_fraction > 0.0 && particle_fraction <= 1.0))
+    throw InputError("staged.screening.particle_fraction", "must be in (0, 1]", to_message(particle_fraction));
+  if (min_particles < 1) throw InputError("staged.screening.min_particles", "must be >= 1", std::to_string(min_particles));
+  if (seeds < 1) throw InputError("staged.screening.seeds", "must be >= 1", std::to_string(seeds));
+  if (points < 1 || points > 2) throw InputError("staged.screening.points", "must be 1 or 2", std::to_string(points));
+}
+
 void DiagnosisOptions::validate() const {
+  if (strategy == DiagnosisStrategy::Staged) staged.validate();
   calibration.validate();
   selection.validate();
   locate.validate();
@@ -156,13 +174,27 @@ void DiagnosisOptions::validate() const {
   }
 }
 
-Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const ModelSpec& base,
-                   const std::vector<EffectDescription>& candidates, const Minimiser& minimiser,
-                   const DiagnosisOptions& options) {
-  options.validate();
+namespace {
+
+Diagnosis diagnose_exhaustive(ExperimentSimulator& simulator, const Dataset& dataset, const ModelSpec& base,
+                              const std::vector<EffectDescription>& candidates, const Minimiser& minimiser,
+                              const DiagnosisOptions& options) {
   Diagnosis d;
+  d.strategy = DiagnosisStrategy::Exhaustive;
+  const int n_experiments = static_cast<int>(dataset.experiments.size());
+  auto account = [&](const std::string& stage, int evaluations, int seeds, double core_seconds) {
+    auto it = std::find_if(d.stages.begin(), d.stages.end(), [&](const StageRecord& r) { return r.name == stage; });
+    if (it == d.stages.end()) d.stages.push_back({stage, 0, 0, 0.0}), it = d.stages.end() - 1;
+    it->evaluations += evaluations;
+    it->runs += evaluations * n_experiments * seeds;
+    it->core_seconds += core_seconds;
+    d.runs += evaluations * n_experiments * seeds;
+    d.core_seconds += core_seconds;
+    if (options.on_progress) options.on_progress({stage, "", d.runs, d.core_seconds});
+  };
+  const int k_fit = static_cast<int>(options.calibration.evaluation.seeds.size());
   d.baseline = evaluate_model(simulator, dataset, base, options.calibration.evaluation);
-  d.core_seconds += d.baseline.core_seconds;
+  account("base", 1, k_fit, d.baseline.core_seconds);
   if (!d.baseline.ok) {
     d.message = "the base model failed: " + d.baseline.message;
     return d;
@@ -175,7 +207,7 @@ Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const
     held_out.seeds = options.validation_seeds;
     held_out.min_replicates = std::min<int>(held_out.min_replicates, static_cast<int>(held_out.seeds.size()));
     d.validation_baseline = evaluate_model(simulator, dataset, base, held_out);
-    d.core_seconds += d.validation_baseline.core_seconds;
+    account("base_held_out", 1, static_cast<int>(held_out.seeds.size()), d.validation_baseline.core_seconds);
     if (!d.validation_baseline.ok) {
       d.message = "the base model failed on the validation seeds: " + d.validation_baseline.message;
       return d;
@@ -212,7 +244,7 @@ Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const
         v.ok = false;
         v.message = e.what();
       }
-      d.core_seconds += v.core_seconds;
+      account("validate", 1, static_cast<int>(held_out.seeds.size()), v.core_seconds);
       if (!v.ok) {
         r.ok = false;
         r.message = "the fitted model failed on the validation seeds: " + v.message;
@@ -222,9 +254,12 @@ Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const
     fit.message = r.message;
     if (r.ok) {
       fit.after = summarize(validate ? v.comparison : r.after.comparison);
+      fit.remaining_failures = remaining_failures(
+          locate_failures(validate ? v.comparison : r.after.comparison, experiment_features(dataset), options.locate),
+          options.selection);
       fit.parameters = ParameterSpace({effect}).settings(r.best_values).front().parameters;
     }
-    d.core_seconds += r.core_seconds;
+    account("calibrate", r.evaluations, k_fit, r.core_seconds);
     fits.push_back(std::move(fit));
     d.calibrations.push_back(std::move(r));
     if (validate) d.validations.push_back(std::move(v));
@@ -232,6 +267,16 @@ Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const
   d.selection = select_effect(before, fits, coverage(dataset, options.selection), options.selection);
   d.ok = true;
   return d;
+}
+
+}  // namespace
+
+Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const ModelSpec& base,
+                   const std::vector<EffectDescription>& candidates, const Minimiser& minimiser,
+                   const DiagnosisOptions& options) {
+  options.validate();
+  if (options.strategy == DiagnosisStrategy::Staged) return detail::diagnose_staged(simulator, dataset, base, candidates, options);
+  return diagnose_exhaustive(simulator, dataset, base, candidates, minimiser, options);
 }
 
 json to_json(const CalibrationStep& s) {
@@ -269,7 +314,31 @@ json to_json(const CalibrationResult& r) {
 }
 
 json to_json(const Diagnosis& d) {
-  json j = {{"status", d.ok ? "ok" : "failed"}, {"message", d.message}, {"core_seconds", d.core_seconds}};
+  json stages = json::array();
+  for (const auto& st : d.stages)
+    stages.push_back({{"name", st.name}, {"evaluations", st.evaluations}, {"runs", st.runs},
+                      {"core_seconds", st.core_seconds}, {"core_hours", st.core_seconds / 3600.0}});
+  json j = {{"status", d.ok ? "ok" : "failed"}, {"message", d.message}, {"core_seconds", d.core_seconds},
+            {"strategy", to_string(d.strategy)}, {"runs", d.runs}, {"stages", stages}};
+  if (d.strategy == DiagnosisStrategy::Staged) {
+    json screening = json::array();
+    for (const auto& c : d.screening)
+      screening.push_back({{"effect", c.effect},
+                           {"usable", c.usable},
+                           {"message", c.message},
+                           {"x", c.x},
+                           {"values", c.values},
+                           {"predicted_gain", c.predicted_gain},
+                           {"gain_sd", c.gain_sd},
+                           {"optimistic_gain", finite_or_null(c.optimistic_gain)},
+                           {"charge", c.charge},
+                           {"decorrelation", c.decorrelation},
+                           {"refined", c.refined},
+                           {"reason", c.reason},
+                           {"runs", c.runs},
+                           {"core_seconds", c.core_seconds}});
+    j["screening"] = {{"design", d.screening_design}, {"candidates", screening}};
+  }
   if (!d.ok) return j;
   const json s = to_json(d.selection);
   j["criterion"] = s["criterion"];

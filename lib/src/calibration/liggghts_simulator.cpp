@@ -151,6 +151,15 @@ dem::TriaxialProtocol LiggghtsSimulator::protocol_for(const Experiment& e, const
   return dem::TriaxialProtocol::from_json(full);
 }
 
+std::string LiggghtsSimulator::check(const Experiment& experiment, const ModelSpec& model) {
+  try {
+    dem::check_triaxial_input(particle_for(experiment), protocol_for(experiment, model));
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 LiggghtsSimulator::Counters LiggghtsSimulator::counters() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return counters_;

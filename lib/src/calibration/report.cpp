@@ -236,20 +236,35 @@ std::string diagnosis_report(const Dataset& dataset, const ModelSpec& base, cons
     for (const auto& r : s.verdict.recommendations) out << "- **" << r.measurement << "**: " << r.reason << "\n";
     out << "\n";
   }
-  out << "## Ranking\n\nEach candidate was calibrated alone on top of the base model with the same seeds (common random "
-         "numbers) and judged with the base model's noise";
+  out << "## Ranking\n\n";
+  if (d.strategy == DiagnosisStrategy::Staged)
+    out << "Staged diagnosis: every candidate was first screened on a cheap design (see \"Screening\" below); those whose "
+           "optimistic bound could still decide the verdict were fitted on the full design (at the screening's predicted "
+           "best, then at the prediction corrected by that evaluation) and ";
+  else
+    out << "Each candidate was calibrated alone on top of the base model with the same seeds (common random numbers) and ";
+  out << "judged with the base model's noise";
   if (!d.validation_seeds.empty())
     out << ", on " << d.validation_seeds.size() << " held-out seeds (" << d.validation_seeds.front() << ".."
         << d.validation_seeds.back() << ") that the fit never saw: the best of a few noisy evaluations is biased low, the "
            "held-out evaluation is not";
   out << ". "
       << criterion_name(s.criterion) << " = -2 ln L + k ln n (n = " << s.baseline.n_bins
-      << " misfit bins); delta > 0 is better than the base (" << fmt(s.baseline_criterion, 5) << "); resolved needs delta >= 10 "
-         "and a lead of >= 6 over the runner-up.\n\n";
+      << " misfit bins); delta > 0 is better than the base (" << fmt(s.baseline_criterion, 5) << "); resolved needs delta >= 10, "
+         "a lead of >= 6 over the runner-up, lower stress and small-strain modulus errors and every experiment within noise"
+      << (s.dispersion > 1.0 ? "; misfit differences are divided by the model discrepancy " + fmt(s.dispersion, 3) +
+                                   " (the best model's chi2 per degree of freedom)"
+                             : std::string())
+      << ".\n\n";
   out << "| rank | effect | fitted parameters | stress error before -> after | modulus error before -> after | -2 ln L before -> after | delta "
       << criterion_name(s.criterion) << " | fixes | leaves | worsens |\n|---|---|---|---|---|---|---|---|---|---|\n";
   int rank = 0;
   for (const auto& r : s.ranking) {
+    if (r.status == "screened_out") {
+      out << "| " << ++rank << " | " << r.effect << " | screened out (" << values_text(r.parameters) << "): " << r.message
+          << " | - | - | - | <= " << (r.optimistic_delta ? fmt(*r.optimistic_delta, 3) : std::string("?")) << " | - | - | - |\n";
+      continue;
+    }
     out << "| " << ++rank << " | " << r.effect << " | " << (r.ok ? values_text(r.parameters) : "failed: " + r.message) << " | "
         << pct(r.error_before) << " -> " << pct(r.error_after) << " | "
         << (r.modulus_error_before && r.modulus_error_after ? pct(*r.modulus_error_before) + " -> " + pct(*r.modulus_error_after)
@@ -263,13 +278,32 @@ std::string diagnosis_report(const Dataset& dataset, const ModelSpec& base, cons
     out << list(r.fixes) << " | " << list(r.leaves) << " | " << list(r.worsens) << " |\n";
   }
   out << "\n";
-  // Calibration effort per candidate.
-  out << "Calibration effort: ";
+  if (d.strategy == DiagnosisStrategy::Staged && !d.screening.empty()) {
+    out << "## Screening\n\nDesign: " << d.screening_design.dump() << "\n\n"
+        << "| candidate | predicted best (user units) | predicted -2 ln L gain | sd | optimistic gain | charge | same-seed "
+           "decorrelation | decision |\n|---|---|---|---|---|---|---|---|\n";
+    for (const auto& c : d.screening) {
+      std::string values;
+      for (double v : c.values) values += (values.empty() ? "" : ", ") + fmt(v, 4);
+      out << "| " << c.effect << " | " << (c.usable ? values : "-") << " | " << (c.usable ? fmt(c.predicted_gain, 4) : "-")
+          << " | " << (c.usable ? fmt(c.gain_sd, 3) : "-") << " | " << (c.usable ? fmt(c.optimistic_gain, 4) : "-") << " | "
+          << fmt(c.charge, 3) << " | " << fmt(c.decorrelation, 2) << " | "
+          << (c.reason.empty() ? (c.message.empty() ? "-" : c.message) : c.reason) << " |\n";
+    }
+    out << "\n";
+  }
+  // Effort per stage and candidate.
+  out << "## Cost\n\n| stage | evaluations | engine runs | core-hours |\n|---|---|---|---|\n";
+  for (const auto& st : d.stages)
+    out << "| " << st.name << " | " << st.evaluations << " | " << st.runs << " | " << fmt(st.core_seconds / 3600.0, 3) << " |\n";
+  out << "\nFull-design evaluations per candidate: ";
   for (std::size_t i = 0; i < d.calibrations.size(); ++i) {
     const auto& c = d.calibrations[i];
-    out << (i ? "; " : "") << (c.effects.empty() ? "?" : c.effects.front()) << " " << c.evaluations << " evaluations";
+    std::string names;
+    for (const auto& e : c.effects) names += (names.empty() ? "" : "+") + e;
+    out << (i ? "; " : "") << (names.empty() ? "?" : names) << " " << c.evaluations;
   }
-  out << ". Total engine time " << fmt(d.core_seconds / 3600.0, 3) << " core-hours.\n\n";
+  out << ". Total engine time " << fmt(d.core_seconds / 3600.0, 3) << " core-hours, " << d.runs << " runs asked for (cache hits included).\n\n";
   out << failures_section(d.failures, d.baseline.comparison);
   return out.str();
 }

@@ -138,16 +138,19 @@ FitSummary summarize(const DatasetComparison& c) {
   f.stress_rmse_rel = c.stress_rmse_rel;
   f.noise = c.misfit.noise;
   f.n_replicates = c.experiments.empty() ? 0 : std::numeric_limits<int>::max();
-  double vol = 0.0, mod = 0.0;
-  int n_vol = 0, n_mod = 0;
+  double vol = 0.0, mod = 0.0, mod_noise = 0.0;
+  int n_vol = 0, n_mod = 0, n_mod_noise = 0;
   for (const auto& e : c.experiments) {
     f.experiments.push_back({e.id, e.misfit.chi2, e.misfit.n_bins, e.stress_rmse_rel});
     f.n_replicates = std::min(f.n_replicates, e.n_replicates);
     if (e.volumetric_rmse) vol += *e.volumetric_rmse * *e.volumetric_rmse, ++n_vol;
     if (e.modulus.rel_error && std::isfinite(*e.modulus.rel_error)) mod += *e.modulus.rel_error * *e.modulus.rel_error, ++n_mod;
+    if (e.modulus.noise_sd && std::isfinite(*e.modulus.noise_sd)) mod_noise += *e.modulus.noise_sd * *e.modulus.noise_sd, ++n_mod_noise;
+    for (const auto& b : e.misfit.bins) f.chi2_by_observable[b.observable] += b.z * b.z;
   }
   if (n_vol > 0) f.volumetric_rmse = std::sqrt(vol / n_vol);
   if (n_mod > 0) f.modulus_rmse_rel = std::sqrt(mod / n_mod);
+  if (n_mod_noise > 0) f.modulus_noise_rel = std::sqrt(mod_noise / n_mod_noise);
   return f;
 }
 
@@ -172,6 +175,18 @@ DataCoverage coverage(const Dataset& dataset, const SelectionOptions& options) {
   c.pressure_ratio = *pressures.rbegin() / *pressures.begin();
   c.n_strain_rates = static_cast<int>(rates.size());
   return c;
+}
+
+std::vector<std::string> remaining_failures(const FailureReport& report, const SelectionOptions& o) {
+  std::vector<std::string> out;
+  for (const auto& t : report.trends) {
+    if (!t.significant) continue;
+    const double size = t.feature == "mean" ? std::fabs(t.fit.intercept)
+                                            : std::max(std::fabs(t.fit.predict(t.fit.x_min)), std::fabs(t.fit.predict(t.fit.x_max)));
+    const double material = t.quantity == "volumetric_bias" ? o.material_misfit_volumetric : o.material_misfit_rel;
+    if (size >= material) out.push_back(t.statement);
+  }
+  return out;
 }
 
 std::string change_name(ExperimentChange c) {
@@ -222,20 +237,49 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
   const int n = baseline.n_bins;
   s.baseline_criterion = information_criterion(baseline.neg2_log_likelihood, 0, n, o.criterion);
   s.baseline_p_value = chi_square_survival(baseline.chi2, n);
+  const int beyond_before = static_cast<int>(std::count_if(baseline.experiments.begin(), baseline.experiments.end(), [&](const auto& e) {
+    return e.n_bins > 0 && chi_square_survival(e.chi2, e.n_bins) < o.fit_alpha;
+  }));
+
+  // Model discrepancy: the chi2 per degree of freedom of the best-fitting model considered
+  // (the base model or a candidate), at least 1.
+  // Only when even that model misses the data beyond the noise (chi2 p < fit_alpha): a model
+  // that fits is judged with the seed noise alone.
+  if (o.model_discrepancy) {
+    double ratio = baseline.chi2 / n, chi2 = baseline.chi2;
+    int dof = n;
+    for (const auto& c : candidates)
+      if (c.ok && !c.screened_out && c.after.n_bins == n && c.after.chi2 / std::max(1, n - c.n_parameters) < ratio) {
+        ratio = c.after.chi2 / std::max(1, n - c.n_parameters);
+        chi2 = c.after.chi2;
+        dof = std::max(1, n - c.n_parameters);
+      }
+    if (std::isfinite(ratio) && chi_square_survival(chi2, dof) < o.fit_alpha) s.dispersion = std::max(1.0, ratio);
+  }
+  const double dispersion = s.dispersion;
 
   for (const auto& c : candidates) {
     RankedEffect r;
     r.effect = c.effect;
+    r.effects = c.effects.empty() ? std::vector<std::string>{c.effect} : c.effects;
     r.parameters = c.parameters;
     r.n_parameters = c.n_parameters;
-    r.ok = c.ok;
+    r.ok = c.ok && !c.screened_out;
     r.message = c.message;
     r.error_before = baseline.stress_rmse_rel;
     r.volumetric_error_before = baseline.volumetric_rmse;
     r.modulus_error_before = baseline.modulus_rmse_rel;
     r.misfit_before = baseline.neg2_log_likelihood;
+    const double charge = information_criterion(0.0, c.n_parameters, n, o.criterion);
+    if (c.screened_out) {
+      r.status = "screened_out";
+      r.optimistic_delta = c.optimistic_gain - charge;
+    } else if (!c.ok) {
+      r.status = "failed";
+    }
     if (r.ok && c.after.n_bins != n) {
       r.ok = false;
+      r.status = "failed";
       r.message = "compared on " + std::to_string(c.after.n_bins) + " misfit bins, the base model on " +
                   std::to_string(n) + ": the simulated strain range differs";
     }
@@ -244,25 +288,48 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
       r.volumetric_error_after = c.after.volumetric_rmse;
       r.modulus_error_after = c.after.modulus_rmse_rel;
       r.misfit_after = c.after.neg2_log_likelihood;
-      r.criterion = information_criterion(c.after.neg2_log_likelihood, c.n_parameters, n, o.criterion);
-      r.delta_criterion = s.baseline_criterion - r.criterion;
+      const double gain = baseline.neg2_log_likelihood - c.after.neg2_log_likelihood;
+      r.delta_criterion_unscaled = gain - charge;
+      r.delta_criterion = gain / dispersion - charge;
+      r.criterion = s.baseline_criterion - r.delta_criterion;
       r.experiments = experiment_outcomes(baseline, c.after, o);
       for (const auto& x : r.experiments) {
         if (x.change == ExperimentChange::Fixed) r.fixes.push_back(x.id);
         if (x.change == ExperimentChange::Worsened) r.worsens.push_back(x.id);
         if (x.p_after < o.fit_alpha) r.leaves.push_back(x.id);
       }
+      r.remaining_failures = c.remaining_failures;
+      r.lowers_stress_error = c.after.stress_rmse_rel < baseline.stress_rmse_rel;
+      r.raises_stress_error =
+          c.after.stress_rmse_rel > baseline.stress_rmse_rel * (1.0 + o.stress_tolerance_rel) + o.stress_tolerance_abs;
+      r.raises_modulus_error = baseline.modulus_rmse_rel && c.after.modulus_rmse_rel &&
+                               *c.after.modulus_rmse_rel > *baseline.modulus_rmse_rel * (1.0 + o.modulus_tolerance_rel) +
+                                                               o.modulus_tolerance_abs;
+      // Where the fall of the misfit came from (diagonal approximation).
+      double total = 0.0, largest = -kInf;
+      for (const auto& [obs, before] : baseline.chi2_by_observable) {
+        const auto it = c.after.chi2_by_observable.find(obs);
+        const double fall = before - (it == c.after.chi2_by_observable.end() ? before : it->second);
+        if (fall > 0.0) total += fall;
+        if (fall > largest) largest = fall, r.gain_from = obs;
+      }
+      r.gain_share = total > 0.0 && largest > 0.0 ? largest / total : 0.0;
     } else {
       r.criterion = kInf;
       r.delta_criterion = -kInf;
+      r.delta_criterion_unscaled = -kInf;
       r.misfit_after = kInf;
       r.error_after = kInf;
     }
     s.ranking.push_back(std::move(r));
   }
-  std::stable_sort(s.ranking.begin(), s.ranking.end(), [](const auto& a, const auto& b) {
-    if (a.ok != b.ok) return a.ok;
-    return a.criterion < b.criterion;
+  // Fitted candidates by criterion, then the screened-out ones by their bound, failed last.
+  auto order = [](const RankedEffect& r) { return r.ok ? 0 : r.status == "screened_out" ? 1 : 2; };
+  std::stable_sort(s.ranking.begin(), s.ranking.end(), [&](const auto& a, const auto& b) {
+    if (order(a) != order(b)) return order(a) < order(b);
+    if (a.ok) return a.criterion < b.criterion;
+    if (a.optimistic_delta && b.optimistic_delta) return *a.optimistic_delta > *b.optimistic_delta;
+    return false;
   });
 
   Verdict& v = s.verdict;
@@ -272,76 +339,174 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
   const bool base_fits = s.baseline_p_value >= o.fit_alpha;
   const std::string base_words = "the base model's misfit is chi2 = " + fmt("%.4g", baseline.chi2) + " over " +
                                  std::to_string(n) + " bins (p = " + fmt("%.2g", s.baseline_p_value) + ")";
+  const std::string discrepancy_words =
+      dispersion > 1.0 ? " (misfit differences divided by " + fmt("%.3g", dispersion) +
+                             ", the best candidate's chi2 per degree of freedom: no candidate fits within the noise)"
+                       : std::string();
 
+  auto signatures_of = [&](const RankedEffect& e) {
+    std::set<std::string> sigs;
+    for (const auto& c : candidates)
+      if (c.effect == e.effect) sigs.insert(c.signatures.begin(), c.signatures.end());
+    return sigs;
+  };
   auto coverage_recommendations = [&](const std::vector<const RankedEffect*>& effects, bool only_differing) {
     std::map<std::string, int> count;
-    for (const auto* e : effects) {
-      const auto it = std::find_if(candidates.begin(), candidates.end(), [&](const auto& c) { return c.effect == e->effect; });
-      if (it == candidates.end()) continue;
-      for (const auto& sig : std::set<std::string>(it->signatures.begin(), it->signatures.end())) ++count[sig];
-    }
+    for (const auto* e : effects)
+      for (const auto& sig : signatures_of(*e)) ++count[sig];
     for (const auto& [sig, k] : count) {
       if (only_differing && k == static_cast<int>(effects.size())) continue;
       const SignatureNeed need = need_for(sig, cov, o);
       if (need.measured) continue;
       std::vector<std::string> who;
-      for (const auto* e : effects) {
-        const auto it = std::find_if(candidates.begin(), candidates.end(), [&](const auto& c) { return c.effect == e->effect; });
-        if (it != candidates.end() && std::count(it->signatures.begin(), it->signatures.end(), sig)) who.push_back(e->effect);
-      }
+      for (const auto* e : effects)
+        if (signatures_of(*e).count(sig)) who.push_back(e->effect);
       add_unique(v.recommendations, {need.measurement, need.words + ": " + sig + " is a signature of " + join(who) +
                                                            " and is not measured"});
     }
   };
 
   if (ok.empty()) {
+    std::vector<const RankedEffect*> screened;
+    for (const auto& r : s.ranking)
+      if (r.status == "screened_out") screened.push_back(&r);
     v.kind = base_fits ? "model_fits_within_noise" : "no_candidate_explains_misfit";
-    v.statement = "No effect is resolved: no candidate could be calibrated; " + base_words + ".";
+    if (screened.empty()) {
+      v.statement = "No effect is resolved: no candidate could be calibrated; " + base_words + ".";
+    } else {
+      v.statement = "No effect is resolved: every candidate was stopped at screening, none could gain the " +
+                    criterion_name(o.criterion) + " threshold " + fmt("%.3g", o.resolve_threshold) + " (best bound: " +
+                    screened.front()->effect + ", at most " + fmt("%.3g", screened.front()->optimistic_delta.value_or(0.0)) +
+                    "); " + base_words + ".";
+      coverage_recommendations(screened, false);
+    }
     return s;
   }
-  const RankedEffect& best = *ok.front();
-  const RankedEffect* runner = ok.size() > 1 ? ok[1] : nullptr;
-  const double gap = runner ? runner->criterion - best.criterion : kInf;
+  // A pair may win only when it beats each of its own effects alone by the resolve threshold
+  // (forward selection: the second effect must earn its place).
+  auto single_delta = [&](const std::string& effect) {
+    for (const auto* r : ok)
+      if (r->effects.size() == 1 && r->effect == effect) return r->delta_criterion;
+    return -kInf;
+  };
+  auto eligible = [&](const RankedEffect& r) {
+    if (r.effects.size() < 2) return true;
+    for (const auto& e : r.effects)
+      if (r.delta_criterion - single_delta(e) < o.resolve_threshold) return false;
+    return true;
+  };
+  const RankedEffect* best_ptr = nullptr;
+  for (const auto* r : ok)
+    if (eligible(*r)) {
+      best_ptr = r;
+      break;
+    }
+  if (!best_ptr) best_ptr = ok.front();
+  const RankedEffect& best = *best_ptr;
+  auto rival = [&](const RankedEffect& r) {
+    if (&r == &best || !eligible(r)) return false;
+    // A pair that contains the best effect is that effect plus something: not a rival.
+    return !(r.effects.size() > 1 && std::count(r.effects.begin(), r.effects.end(), best.effect));
+  };
+  const RankedEffect* runner = nullptr;
+  for (const auto* r : ok)
+    if (rival(*r)) {
+      runner = r;
+      break;
+    }
+  // The screened-out candidates could at most reach their bound.
+  const RankedEffect* bounded = nullptr;
+  for (const auto& r : s.ranking)
+    if (r.status == "screened_out" && r.optimistic_delta && rival(r) &&
+        (!bounded || *r.optimistic_delta > *bounded->optimistic_delta))
+      bounded = &r;
+  double gap = runner ? best.delta_criterion - runner->delta_criterion : kInf;
+  const bool bound_blocks = bounded && best.delta_criterion - *bounded->optimistic_delta < o.runner_up_margin;
+  if (bounded) gap = std::min(gap, best.delta_criterion - *bounded->optimistic_delta);
   const double gain = baseline.neg2_log_likelihood - best.misfit_after;  // before the parameter charge
-  const double charge = best.criterion - best.misfit_after;
+  const double charge = information_criterion(0.0, best.n_parameters, n, o.criterion);
   const double chance = best.n_parameters + 2.0 * std::sqrt(2.0 * std::max(best.n_parameters, 1));
+  const bool strong = best.delta_criterion >= o.resolve_threshold;
+  const bool clear = gap >= o.runner_up_margin;
+  const bool honest = !best.raises_stress_error && !best.raises_modulus_error;
+  const bool fixes_some = !best.fixes.empty() || beyond_before == 0;
+  const std::string name = best.effects.size() > 1 ? "the pair " + join(best.effects, " + ") : best.effect;
 
-  if (best.delta_criterion >= o.resolve_threshold && gap >= o.runner_up_margin) {
+  auto errors_words = [&]() {
+    return "the stress error goes from " + fmt("%.3g", 100 * best.error_before) + " % to " +
+           fmt("%.3g", 100 * best.error_after) + " %" +
+           (best.volumetric_error_before && best.volumetric_error_after
+                ? ", the volumetric-strain RMSE from " + fmt("%.3g", 100 * *best.volumetric_error_before) + " % to " +
+                      fmt("%.3g", 100 * *best.volumetric_error_after) + " % strain"
+                : std::string()) +
+           (best.modulus_error_before && best.modulus_error_after
+                ? ", the small-strain modulus error from " + fmt("%.3g", 100 * *best.modulus_error_before) + " % to " +
+                      fmt("%.3g", 100 * *best.modulus_error_after) + " %"
+                : std::string());
+  };
+  auto gain_words = [&]() {
+    return best.gain_from.empty() ? std::string()
+                                  : " " + fmt("%.0f", 100 * best.gain_share) + " % of the fall of the misfit is in " +
+                                        best.gain_from + ".";
+  };
+
+  if (strong && clear && honest && fixes_some && best.leaves.empty() && best.remaining_failures.empty()) {
     v.resolved = true;
-    v.effect = best.effect;
+    v.effect = best.effects.size() > 1 ? join(best.effects, "+") : best.effect;
     v.kind = "resolved";
-    v.statement = best.effect + " is resolved: it improves the " + criterion_name(o.criterion) + " by " +
-                  fmt("%.3g", best.delta_criterion) + " (threshold " + fmt("%.3g", o.resolve_threshold) + ")" +
-                  (runner ? " and beats the runner-up " + runner->effect + " by " + fmt("%.3g", gap) + " (margin " +
+    v.statement = name + " " + (best.effects.size() > 1 ? "is" : "is") + " resolved: it improves the " +
+                  criterion_name(o.criterion) + " by " + fmt("%.3g", best.delta_criterion) + " (threshold " +
+                  fmt("%.3g", o.resolve_threshold) + ")" + discrepancy_words +
+                  (runner ? " and beats the runner-up " + runner->effect + " by " +
+                                fmt("%.3g", best.delta_criterion - runner->delta_criterion) + " (margin " +
                                 fmt("%.3g", o.runner_up_margin) + ")"
                           : std::string()) +
-                  "; the stress error goes from " + fmt("%.3g", 100 * best.error_before) + " % to " +
-                  fmt("%.3g", 100 * best.error_after) + " %" +
-                  (best.volumetric_error_before && best.volumetric_error_after
-                       ? ", the volumetric-strain RMSE from " + fmt("%.3g", 100 * *best.volumetric_error_before) +
-                             " % to " + fmt("%.3g", 100 * *best.volumetric_error_after) + " % strain"
-                       : std::string()) +
-                  (best.modulus_error_before && best.modulus_error_after
-                       ? ", the small-strain modulus error from " + fmt("%.3g", 100 * *best.modulus_error_before) +
-                             " % to " + fmt("%.3g", 100 * *best.modulus_error_after) + " %"
-                       : std::string()) +
-                  ". It fixes " +
-                  (best.fixes.empty() ? std::string("no experiment outright") : join(best.fixes)) + "; " +
-                  (best.leaves.empty() ? std::string("every experiment is within noise after it")
-                                       : "still beyond noise: " + join(best.leaves)) +
-                  ".";
+                  "; " + errors_words() + ". It fixes " +
+                  (best.fixes.empty() ? std::string("no experiment outright (none was beyond noise)") : join(best.fixes)) +
+                  "; every experiment is within noise after it.";
     return s;
   }
 
-  if (best.delta_criterion >= o.resolve_threshold) {
-    std::vector<const RankedEffect*> tied;
+  if (strong && clear && honest) {
+    v.kind = "partially_explains";
+    v.statement = "No effect is resolved: " + name + " partially explains the misfit (" + criterion_name(o.criterion) +
+                  " gain " + fmt("%.3g", best.delta_criterion) + discrepancy_words + "; " + errors_words() + ")" +
+                  (best.fixes.empty() ? std::string(", but fixes no experiment") : ", fixes " + join(best.fixes)) +
+                  (best.leaves.empty() ? std::string() : " and leaves beyond noise: " + join(best.leaves)) + "." +
+                  (best.remaining_failures.empty() ? std::string()
+                                                   : " A systematic misfit remains: " + join(best.remaining_failures, "; ") + ".") +
+                  gain_words() + " Something else is missing too: " +
+                  (best.effects.size() > 1 ? "a third effect, " : "a second effect, ") +
+                  "the sample preparation, or a physical effect not among the candidates.";
+    coverage_recommendations({&best}, false);
+    return s;
+  }
+
+  if (strong && clear && !honest) {
+    v.kind = "no_candidate_explains_misfit";
+    v.statement = "No effect is resolved: " + name + " lowers the misfit (" + criterion_name(o.criterion) + " gain " +
+                  fmt("%.3g", best.delta_criterion) + discrepancy_words + ") but " +
+                  (best.raises_stress_error ? "raises the stress error" : std::string("")) +
+                  (best.raises_stress_error && best.raises_modulus_error ? " and " : "") +
+                  (best.raises_modulus_error ? "raises the small-strain modulus error" : std::string("")) + " (" +
+                  errors_words() + "): it does not explain the data." + gain_words() +
+                  " The missing effect is not among the candidates, the sample preparation differs, or it shows only "
+                  "where nothing was measured; " + base_words + ".";
+    coverage_recommendations({&best}, false);
+    return s;
+  }
+
+  if (strong) {
+    std::vector<const RankedEffect*> tied{&best};
     for (const auto* r : ok)
-      if (r->criterion - best.criterion < o.runner_up_margin) tied.push_back(r);
+      if (r != &best && rival(*r) && best.delta_criterion - r->delta_criterion < o.runner_up_margin) tied.push_back(r);
     std::vector<std::string> names;
-    for (const auto* r : tied) names.push_back(r->effect);
+    for (const auto* r : tied) names.push_back(r->effects.size() > 1 ? join(r->effects, "+") : r->effect);
+    if (bound_blocks) names.push_back(bounded->effect + " (screened, not excluded: it could gain up to " +
+                                      fmt("%.3g", *bounded->optimistic_delta) + ")");
     v.kind = "ambiguous";
     v.statement = "No effect is resolved: " + join(names, " and ") + " all improve the fit beyond the noise (best " +
-                  criterion_name(o.criterion) + " gain " + fmt("%.3g", best.delta_criterion) +
+                  criterion_name(o.criterion) + " gain " + fmt("%.3g", best.delta_criterion) + discrepancy_words +
                   ") but cannot be told apart: the runner-up is only " + fmt("%.3g", gap) + " behind (margin " +
                   fmt("%.3g", o.runner_up_margin) + ").";
     coverage_recommendations(tied, true);
@@ -356,12 +521,13 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
 
   if (gain > chance) {
     v.kind = "improvement_within_noise";
-    v.statement = "No effect is resolved: the best candidate, " + best.effect + ", improves -2 ln L by " +
-                  fmt("%.3g", gain) + " but after charging for its " + std::to_string(best.n_parameters) +
-                  " parameter(s) the " + criterion_name(o.criterion) + " gain is " + fmt("%.3g", best.delta_criterion) +
-                  ", below the threshold " + fmt("%.3g", o.resolve_threshold) + ": the improvement is within the seed "
-                  "noise; " + base_words + ".";
-    noise_recommendations(v.recommendations, gain, o.resolve_threshold + charge, baseline);
+    v.statement = "No effect is resolved: the best candidate, " + name + ", improves -2 ln L by " + fmt("%.3g", gain) +
+                  " but after charging for its " + std::to_string(best.n_parameters) + " parameter(s)" +
+                  (dispersion > 1.0 ? " and dividing by the model discrepancy " + fmt("%.3g", dispersion) : std::string()) +
+                  " the " + criterion_name(o.criterion) + " gain is " + fmt("%.3g", best.delta_criterion) +
+                  ", below the threshold " + fmt("%.3g", o.resolve_threshold) + ": the improvement is within the " +
+                  (dispersion > 1.0 ? "noise and the model's discrepancy" : "seed noise") + "; " + base_words + ".";
+    noise_recommendations(v.recommendations, gain / dispersion, o.resolve_threshold + charge, baseline);
     coverage_recommendations(ok, false);
     return s;
   }
@@ -370,10 +536,10 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
   if (base_fits)
     v.statement = "No effect is resolved: the base model already agrees with the measurements within the noise (" +
                   base_words + "), and no candidate improves it by more than fitting its parameters to noise would (best: " +
-                  best.effect + ", -2 ln L gain " + fmt("%.3g", gain) + ").";
+                  name + ", -2 ln L gain " + fmt("%.3g", gain) + ").";
   else
     v.statement = "No effect is resolved: the base model misses the measurements beyond the noise (" + base_words +
-                  "), but no candidate explains the misfit (best: " + best.effect + ", -2 ln L gain " + fmt("%.3g", gain) +
+                  "), but no candidate explains the misfit (best: " + name + ", -2 ln L gain " + fmt("%.3g", gain) +
                   "). The missing effect is not among the candidates, or shows only where nothing was measured.";
   coverage_recommendations(ok, false);
   return s;
@@ -389,6 +555,8 @@ json to_json(const FitSummary& f) {
           {"stress_rmse_rel", f.stress_rmse_rel},
           {"volumetric_rmse", f.volumetric_rmse ? json(*f.volumetric_rmse) : json(nullptr)},
           {"modulus_rmse_rel", f.modulus_rmse_rel ? json(*f.modulus_rmse_rel) : json(nullptr)},
+          {"modulus_noise_rel", f.modulus_noise_rel ? json(*f.modulus_noise_rel) : json(nullptr)},
+          {"chi2_by_observable", f.chi2_by_observable},
           {"n_replicates", f.n_replicates},
           {"noise_budget",
            {{"simulation_seeds", f.noise.simulation_seeds},
@@ -412,9 +580,19 @@ json to_json(const Selection& s) {
                              {"error_after", x.error_after},
                              {"change", change_name(x.change)}});
     ranking.push_back({{"effect", r.effect},
+                       {"effects", r.effects},
                        {"parameters", r.parameters},
                        {"n_parameters", r.n_parameters},
-                       {"status", r.ok ? "ok" : "failed"},
+                       {"status", r.ok ? "ok" : r.status},
+                       {"stage", r.status},
+                       {"optimistic_delta_criterion", r.optimistic_delta ? json(*r.optimistic_delta) : json(nullptr)},
+                       {"delta_criterion_unscaled", finite_or_null(r.delta_criterion_unscaled)},
+                       {"gain_from", r.gain_from},
+                       {"gain_share", r.gain_share},
+                       {"lowers_stress_error", r.lowers_stress_error},
+                       {"raises_stress_error", r.raises_stress_error},
+                       {"raises_modulus_error", r.raises_modulus_error},
+                       {"remaining_failures", r.remaining_failures},
                        {"message", r.message},
                        {"error_before", r.error_before},
                        {"error_after", finite_or_null(r.error_after)},
@@ -434,6 +612,7 @@ json to_json(const Selection& s) {
   json recs = json::array();
   for (const auto& r : s.verdict.recommendations) recs.push_back({{"measurement", r.measurement}, {"reason", r.reason}});
   return {{"criterion", criterion_name(s.criterion)},
+          {"dispersion", s.dispersion},
           {"baseline",
            {{"criterion", s.baseline_criterion}, {"p_value", s.baseline_p_value}, {"fit", to_json(s.baseline)}}},
           {"ranking", ranking},

@@ -52,6 +52,7 @@ ModelEvaluation evaluate_model(ExperimentSimulator& simulator, const Dataset& da
     }
     try {
       ev.bands.push_back(make_band(sim.replicates, e.curve.axial_strain));
+      ev.replicate_seeds.push_back(sim.seeds);
       if (ev.bands.back().size() == 0) problems.push_back(e.id + ": the simulated curves cover none of the measured strains");
     } catch (const InputError& ex) {
       problems.push_back(e.id + ": " + ex.what());
@@ -60,6 +61,7 @@ ModelEvaluation evaluate_model(ExperimentSimulator& simulator, const Dataset& da
   if (!problems.empty()) {
     for (const auto& p : problems) ev.message += (ev.message.empty() ? "" : "; ") + p;
     ev.bands.clear();
+    ev.replicate_seeds.clear();
     return ev;
   }
   try {

@@ -239,6 +239,27 @@ struct DatasetComparison {
                                                   const MisfitOptions& options = {},
                                                   const NoiseModel* reference_noise = nullptr, NoiseModel* used = nullptr);
 
+/// The misfit's features of one experiment before any noise model is applied: every
+/// replicate's bin means (K x m), the measured bin means, and the scale each feature's
+/// seed scatter is pooled relative to (stress: hypot(the bin's simulated mean deviator,
+/// pooling_scale_floor x the experiment's RMS deviator); volumetric strain: the experiment's
+/// RMS volumetric strain). `keys` name the observable and bin of each feature, as in
+/// ExperimentNoise::keys. The staged diagnosis learns effects' responses on these.
+struct FeatureSamples {
+  std::vector<std::string> keys;
+  Eigen::MatrixXd samples;
+  Eigen::VectorXd measured;
+  Eigen::VectorXd scale;
+  [[nodiscard]] Eigen::VectorXd mean() const { return samples.colwise().mean().transpose(); }
+};
+[[nodiscard]] FeatureSamples feature_samples(const Experiment& experiment, const SimulatedBand& band,
+                                             const MisfitOptions& options = {});
+
+/// The misfit covariance of one experiment's features under a noise model:
+/// Sigma = (1/K + c) S + diag(measurement variance + floor), K = noise.n_replicates (the
+/// replicates the simulated mean averages), c = measured_sample_variance_factor.
+[[nodiscard]] Eigen::MatrixXd misfit_covariance(const ExperimentNoise& noise, const MisfitOptions& options);
+
 [[nodiscard]] nlohmann::json to_json(const WindowMetrics& w);
 [[nodiscard]] nlohmann::json to_json(const ScalarComparison& s);
 [[nodiscard]] nlohmann::json to_json(const Misfit& m);

@@ -13,6 +13,7 @@
 
 #include "granevo/calibration/effect.hpp"
 #include "granevo/calibration/locate.hpp"
+#include "granevo/calibration/response.hpp"
 #include "granevo/calibration/selection.hpp"
 #include "granevo/calibration/simulator.hpp"
 
@@ -120,7 +121,86 @@ struct CalibrationOptions {
                                           const Minimiser& minimiser, const CalibrationOptions& options,
                                           const ModelEvaluation* baseline = nullptr);
 
+/// How a diagnosis spends its runs (docs/calibration.md, "The staged diagnosis").
+/// exhaustive: every candidate is calibrated with the minimiser (calibration.budget
+/// evaluations on the fit seeds) and judged on the held-out seeds (issue 6's diagnosis).
+/// staged: every candidate is screened on a cheap design, a response model predicts what its
+/// best parameters could gain at most, and only candidates that could still decide the
+/// verdict are fitted on the full design and judged on the held-out seeds; pairs follow
+/// when no single effect explains the data.
+enum class DiagnosisStrategy { Staged, Exhaustive };
+[[nodiscard]] std::string to_string(DiagnosisStrategy s);
+[[nodiscard]] DiagnosisStrategy parse_strategy(const std::string& name, const std::string& where = "strategy");
+
+/// The cheap design on which every candidate is screened.
+struct ScreeningDesign {
+  /// Packings of this fraction of each experiment's particle count ...
+  double particle_fraction = 1.0 / 3.0;
+  /// ... but at least this many (and as many as the simulator accepts for the shape).
+  int min_particles = 64;
+  /// Seeds per screening evaluation (common to the screening base and every candidate).
+  int seeds = 2;
+  /// Per particle shape, screen only the experiments at the lowest, a middle and the highest
+  /// confining pressure; the response of the others is interpolated in log pressure.
+  bool pressure_subset = true;
+  /// Parameter values per parameter (besides the off value): the two ends of the range
+  /// (off inside the range) or the middle and the far end (off at one end). 1: the far end.
+  int points = 2;
+  void validate() const;
+};
+
+struct StagedOptions {
+  ScreeningDesign screening;
+  ResponseOptions response;
+  /// Full-design evaluations on the fit seeds per refined candidate (the first at the
+  /// screening's predicted best, the next at the prediction corrected by the first).
+  int refinements = 2;
+  /// Refined candidates at most (0: as many as can still change the verdict).
+  int max_refined = 0;
+  /// When no single effect explains the data: the best effect plus each other one.
+  bool forward = true;
+  int max_pairs = 2;  ///< pairs refined at most
+  void validate() const;
+};
+
+/// A stage of a diagnosis: what it ran and cost.
+struct StageRecord {
+  std::string name;       ///< base, base_held_out, screening_base, screening, refine, validate, pairs
+  int evaluations = 0;    ///< model evaluations (each = experiments x seeds engine runs)
+  int runs = 0;           ///< engine runs asked for (cache hits included)
+  double core_seconds = 0.0;
+};
+
+/// Where a running diagnosis stands (progress lines).
+struct DiagnosisProgress {
+  std::string stage;
+  std::string candidate;   ///< "" when not about one candidate
+  int runs_done = 0;       ///< engine runs asked for so far (cache hits included)
+  double core_seconds = 0.0;
+};
+
+/// One candidate's screening: its predicted best, what it could gain at most, and whether
+/// it went on to the full design.
+struct ScreeningSummary {
+  std::string effect;               ///< "a" or "a+b"
+  bool usable = false;              ///< some screening evaluation succeeded
+  std::string message;
+  std::vector<double> x;            ///< predicted best, normalised
+  std::vector<double> values;       ///< the same in user units
+  double predicted_gain = 0.0;      ///< in chi2 on the fit seeds
+  double gain_sd = 0.0;
+  double optimistic_gain = 0.0;
+  double decorrelation = 1.0;
+  double charge = 0.0;              ///< the criterion's charge for its parameters
+  bool refined = false;
+  std::string reason;               ///< why it was refined or stopped
+  int runs = 0;
+  double core_seconds = 0.0;        ///< its screening runs
+};
+
 struct DiagnosisOptions {
+  DiagnosisStrategy strategy = DiagnosisStrategy::Staged;
+  StagedOptions staged;
   CalibrationOptions calibration;  ///< per candidate
   SelectionOptions selection;
   LocateOptions locate;
@@ -133,6 +213,8 @@ struct DiagnosisOptions {
   std::vector<std::uint64_t> validation_seeds;
   /// Called before each candidate is calibrated (index 1-based).
   std::function<void(const std::string& effect, int index, int total)> on_candidate;
+  /// Called after every model evaluation.
+  std::function<void(const DiagnosisProgress&)> on_progress;
   void validate() const;
 };
 
@@ -146,17 +228,69 @@ struct Diagnosis {
   ModelEvaluation validation_baseline;
   std::vector<ModelEvaluation> validations;
   FailureReport failures;  ///< where the base model fails
-  std::vector<CalibrationResult> calibrations;  ///< in candidate order
+  std::vector<CalibrationResult> calibrations;  ///< in candidate order (then the pairs, staged)
   Selection selection;
   double core_seconds = 0.0;
+  DiagnosisStrategy strategy = DiagnosisStrategy::Staged;
+  /// Staged: the screening design actually used, every candidate's (and pair's) screening,
+  /// and what each stage ran.
+  nlohmann::json screening_design = nlohmann::json::object();
+  std::vector<ScreeningSummary> screening;
+  std::vector<StageRecord> stages;
+  int runs = 0;  ///< engine runs asked for (cache hits included)
 };
 
-/// For each candidate effect (not already in `base`): calibrate it alone on top of base with
-/// the same seeds, then rank and decide. A candidate already in base, or whose calibration
-/// throws, is a failed entry, never the end of the diagnosis.
+/// For each candidate effect (not already in `base`): calibrate it on top of base with the
+/// same seeds (exhaustive: every candidate with the minimiser; staged: screened first, only
+/// those that can still decide the verdict fitted, the minimiser unused), then rank and
+/// decide. A candidate already in base, or whose calibration throws, is a failed entry,
+/// never the end of the diagnosis.
 [[nodiscard]] Diagnosis diagnose(ExperimentSimulator& simulator, const Dataset& dataset, const ModelSpec& base,
                                  const std::vector<EffectDescription>& candidates, const Minimiser& minimiser,
                                  const DiagnosisOptions& options = {});
+
+/// Predicted core-seconds of one engine run of `experiment` (at its particle count) under
+/// `model`: the caller binds the run service's cost model.
+using RunCostModel = std::function<double(const Experiment& experiment, const ModelSpec& model)>;
+
+/// One stage of a diagnosis before it runs: fixed stages exactly, adaptive ones (refinement,
+/// validation, pairs) as expected and at most.
+struct PlannedStage {
+  std::string name;
+  std::string note;
+  int runs = 0;
+  int runs_max = 0;
+  int cached_runs = 0;            ///< of the expected runs, those another stage already ran
+  double core_seconds = 0.0;
+  double core_seconds_max = 0.0;
+  double wall_seconds = 0.0;      ///< at the plan's concurrency (batches of one evaluation's runs)
+  double wall_seconds_max = 0.0;
+};
+
+struct DiagnosisPlan {
+  DiagnosisStrategy strategy = DiagnosisStrategy::Staged;
+  int concurrency = 1;
+  std::vector<PlannedStage> stages;
+  int runs = 0, runs_max = 0;
+  double core_seconds = 0.0, core_seconds_max = 0.0;
+  double wall_seconds = 0.0, wall_seconds_max = 0.0;
+  /// The largest single costs (what to shrink first): label and expected core-seconds.
+  std::vector<std::pair<std::string, double>> largest;
+  nlohmann::json screening_design = nlohmann::json::object();
+};
+
+/// The runs `diagnose` will ask for with these inputs, and what they cost by `cost` at
+/// `concurrency` simultaneous runs. The staged plan expects two refined candidates (and one
+/// pair when no single effect is likely to explain the data); its maxima assume every
+/// candidate is refined.
+[[nodiscard]] DiagnosisPlan plan_diagnosis(ExperimentSimulator& simulator, const Dataset& dataset, const ModelSpec& base,
+                                           const std::vector<EffectDescription>& candidates,
+                                           const DiagnosisOptions& options, const RunCostModel& cost, int concurrency);
+/// {"strategy", "runs", "runs_max", "core_hours", "core_hours_max", "wall_hours", "wall_hours_max",
+///  "concurrency", "stages": [{name, runs, runs_max, core_hours, ...}], "largest": [...]}
+[[nodiscard]] nlohmann::json to_json(const DiagnosisPlan& plan);
+/// The plan as lines for a terminal.
+[[nodiscard]] std::string plan_text(const DiagnosisPlan& plan);
 
 [[nodiscard]] nlohmann::json to_json(const CalibrationStep& step);
 [[nodiscard]] nlohmann::json to_json(const CalibrationResult& result);

@@ -81,6 +81,8 @@ public:
   /// loading.strain_rate_per_s, loading.final_strain), then every effect that is not off,
   /// in order. Throws InputError naming the model key or the effect and fragment line.
   [[nodiscard]] dem::TriaxialProtocol protocol_for(const Experiment& experiment, const ModelSpec& model) const;
+  /// dem::check_triaxial_input on protocol_for: "" or the reason the engine would refuse it.
+  [[nodiscard]] std::string check(const Experiment& experiment, const ModelSpec& model) override;
   [[nodiscard]] static dem::Particle particle_for(const Experiment& experiment);
 
   [[nodiscard]] const EffectLibrary& library() const { return library_; }

@@ -14,6 +14,7 @@
 
 #include "granevo/calibration/comparison.hpp"
 #include "granevo/calibration/dataset.hpp"
+#include "granevo/calibration/locate.hpp"
 
 namespace granevo::calibration {
 
@@ -44,22 +45,35 @@ struct FitSummary {
   /// sqrt(mean of modulus_rel_error^2) over the experiments with a small-strain modulus on both
   /// sides: the error an effect on contact elasticity changes most.
   std::optional<double> modulus_rmse_rel;
+  /// RMS over the experiments of the modulus comparison's relative noise sd.
+  std::optional<double> modulus_noise_rel;
   int n_replicates = 0;  ///< seeds per experiment (the smallest)
   NoiseBudget noise;
   std::vector<ExperimentFit> experiments;
+  /// sum of z^2 of the misfit bins per observable ("stress", "volumetric_strain", ...): where
+  /// the misfit is (diagonal approximation of chi2).
+  std::map<std::string, double> chi2_by_observable;
 };
 [[nodiscard]] FitSummary summarize(const DatasetComparison& comparison);
 
 /// One candidate effect after calibration (parameters in user units). A failed calibration is
 /// ok = false with a message; it is ranked last.
 struct CandidateFit {
-  std::string effect;
+  std::string effect;                   ///< "a", or "a+b" for a pair
+  std::vector<std::string> effects;     ///< the effects ({effect} when empty); two for a pair
   int n_parameters = 0;
-  std::map<std::string, double> parameters;
-  std::vector<std::string> signatures;  ///< from the effect's description
+  std::map<std::string, double> parameters;  ///< "parameter" (one effect) or "effect.parameter" (pairs)
+  std::vector<std::string> signatures;  ///< from the effects' descriptions
   FitSummary after;
   bool ok = true;
   std::string message;
+  /// Stopped at the screening of a staged diagnosis (not fitted on the full design): only
+  /// its optimistic bound is known, in -2 ln L on the fit seeds (before the parameter charge).
+  bool screened_out = false;
+  double optimistic_gain = 0.0;
+  /// Systematic misfits still significant after the candidate (remaining_failures of its
+  /// judged comparison): a candidate that leaves one is not resolved.
+  std::vector<std::string> remaining_failures;
 };
 
 /// What the dataset measures, for recommending what to measure next.
@@ -85,6 +99,21 @@ struct SelectionOptions {
   double fit_alpha = 0.01;
   /// Per-experiment chi2 change that counts as improved / worsened.
   double experiment_delta_chi2 = 4.0;
+  /// Scale misfit differences by the best candidate's chi2 per degree of freedom (>= 1).
+  bool model_discrepancy = true;
+  /// A winner "raises" the small-strain modulus error when it grows beyond
+  /// before x (1 + modulus_tolerance_rel) + modulus_tolerance_abs, and the stress error
+  /// likewise with the stress tolerances.
+  double modulus_tolerance_rel = 0.05;
+  double modulus_tolerance_abs = 0.01;
+  double stress_tolerance_rel = 0.02;
+  double stress_tolerance_abs = 0.002;
+  /// A significant trend left after a candidate counts as a remaining systematic misfit when
+  /// the residual it predicts reaches this size somewhere in the data (relative quantities:
+  /// modulus, peak, stress bias) ...
+  double material_misfit_rel = 0.05;
+  /// ... or, for the volumetric strain bias, this strain.
+  double material_misfit_volumetric = 1e-3;
   /// Coverage rules: pressures spanning less than this ratio call for a wider range ...
   double wide_pressure_ratio = 3.0;
   /// ... curves ending below this strain call for larger strains ...
@@ -114,10 +143,27 @@ struct ExperimentOutcome {
 
 struct RankedEffect {
   std::string effect;
+  std::vector<std::string> effects;  ///< the effects of the model (two for a pair)
   std::map<std::string, double> parameters;
   int n_parameters = 0;
   bool ok = true;
   std::string message;
+  /// "fitted" (fitted and judged), "screened_out" (only bounded) or "failed".
+  std::string status = "fitted";
+  /// Screened out: what it could gain at most after its charge (same units as delta_criterion).
+  std::optional<double> optimistic_delta;
+  /// delta_criterion before the model-discrepancy scaling (Selection::dispersion).
+  double delta_criterion_unscaled = 0.0;
+  /// The observable whose misfit fell most ("stress", "volumetric_strain", ...) and its share
+  /// of the fall (diagonal approximation).
+  std::string gain_from;
+  double gain_share = 0.0;
+  bool lowers_stress_error = false;
+  /// The whole-curve stress error or the small-strain modulus error grows beyond its
+  /// tolerance (SelectionOptions): such a candidate cannot be resolved, whatever its gain.
+  bool raises_stress_error = false;
+  bool raises_modulus_error = false;
+  std::vector<std::string> remaining_failures;
   double error_before = 0.0, error_after = 0.0;  ///< overall stress_rmse_rel
   std::optional<double> volumetric_error_before, volumetric_error_after;  ///< FitSummary::volumetric_rmse
   std::optional<double> modulus_error_before, modulus_error_after;        ///< FitSummary::modulus_rmse_rel
@@ -136,8 +182,8 @@ struct Recommendation {
   std::string reason;
 };
 
-/// kind: "resolved", "model_fits_within_noise", "no_candidate_explains_misfit",
-/// "improvement_within_noise" or "ambiguous".
+/// kind: "resolved", "partially_explains", "ambiguous", "improvement_within_noise",
+/// "model_fits_within_noise" or "no_candidate_explains_misfit" (docs/calibration.md, section 7).
 struct Verdict {
   bool resolved = false;
   std::string effect;
@@ -148,6 +194,11 @@ struct Verdict {
 
 struct Selection {
   Criterion criterion = Criterion::Bic;
+  /// Model discrepancy: chi2 per degree of freedom of the best-fitting candidate, at least 1.
+  /// Every misfit difference is divided by it before the parameter charge (quasi-likelihood):
+  /// with a model that is wrong in ways no candidate fixes, the seed noise alone would turn
+  /// any partial improvement into "very strong evidence".
+  double dispersion = 1.0;
   FitSummary baseline;
   double baseline_criterion = 0.0;
   double baseline_p_value = 1.0;
@@ -159,6 +210,10 @@ struct Selection {
 /// (n_bins differs) are marked failed. Throws InputError for invalid options.
 [[nodiscard]] Selection select_effect(const FitSummary& baseline, const std::vector<CandidateFit>& candidates,
                                       const DataCoverage& coverage, const SelectionOptions& options = {});
+
+/// The statements of the significant trends of `report` whose predicted residual is material
+/// (SelectionOptions::material_misfit_*): what a model still gets wrong systematically.
+[[nodiscard]] std::vector<std::string> remaining_failures(const FailureReport& report, const SelectionOptions& options = {});
 
 /// Per-experiment before/after classification (exposed for `calibrate`).
 [[nodiscard]] std::vector<ExperimentOutcome> experiment_outcomes(const FitSummary& before, const FitSummary& after,

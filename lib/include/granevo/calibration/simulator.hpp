@@ -49,6 +49,13 @@ public:
   /// run experiments in parallel (worker processes, MPI); the default calls simulate in turn.
   [[nodiscard]] virtual std::vector<Simulation> simulate_all(const Dataset& dataset, const ModelSpec& model,
                                                              const std::vector<std::uint64_t>& seeds);
+
+  /// "" when `experiment` can be simulated under `model`, else why not (e.g. a packing too
+  /// small for the engine's cell). The staged diagnosis asks before it shrinks packings.
+  [[nodiscard]] virtual std::string check(const Experiment& experiment, const ModelSpec& model) {
+    (void)experiment, (void)model;
+    return "";
+  }
 };
 
 struct EvaluationOptions {
@@ -72,6 +79,9 @@ struct ModelEvaluation {
   std::string message;
   DatasetComparison comparison;
   std::vector<SimulatedBand> bands;  ///< per experiment, for overlay plots
+  /// Per experiment, the seed of each replicate in bands[i] (pairs replicates of two models
+  /// run with common random numbers).
+  std::vector<std::vector<std::uint64_t>> replicate_seeds;
   int failed_replicates = 0;
   double core_seconds = 0.0;
 };
