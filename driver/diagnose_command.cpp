@@ -126,10 +126,16 @@ int run_diagnose(const CalibrationArgs& a) {
   if (!a.quiet) std::cerr << calibration::plan_text(plan);
   const auto started = std::chrono::steady_clock::now();
   o.on_progress = [&](const calibration::DiagnosisProgress& p) {
+    // ETA: the plan's remaining runs, its cost per run corrected by what the finished runs
+    // actually cost, at the core-seconds per second seen so far.
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    const double planned = p.core_seconds <= plan.core_seconds ? plan.core_seconds : plan.core_seconds_max;
+    const int planned_runs = p.runs_done <= plan.runs ? plan.runs : plan.runs_max;
+    const double planned_core = p.runs_done <= plan.runs ? plan.core_seconds : plan.core_seconds_max;
+    const double predicted_so_far = planned_core * p.runs_done / std::max(1, planned_runs);
+    const double correction = predicted_so_far > 0.0 && p.core_seconds > 0.0 ? p.core_seconds / predicted_so_far : 1.0;
     const double rate = wall > 0.0 ? p.core_seconds / wall : 0.0;
-    const double eta = rate > 0.0 ? std::max(0.0, planned - p.core_seconds) / rate : -1.0;
+    const double left = std::max(0.0, planned_core - predicted_so_far) * correction;
+    const double eta = rate > 0.0 ? left / rate : -1.0;
     char line[256];
     std::snprintf(line, sizeof line, "stage %s%s%s: %d / %d runs planned (<= %d), %.3f core-h spent, ETA %s", p.stage.c_str(),
                   p.candidate.empty() ? "" : ", ", p.candidate.c_str(), p.runs_done, plan.runs, plan.runs_max,

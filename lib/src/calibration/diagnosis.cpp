@@ -333,6 +333,7 @@ json to_json(const Diagnosis& d) {
                            {"optimistic_gain", finite_or_null(c.optimistic_gain)},
                            {"charge", c.charge},
                            {"decorrelation", c.decorrelation},
+                           {"profile", {{"x", c.profile_x}, {"gain", c.profile_gain}, {"gain_sd", c.profile_sd}}},
                            {"refined", c.refined},
                            {"reason", c.reason},
                            {"runs", c.runs},

@@ -16,22 +16,45 @@ constexpr std::size_t kOff = std::numeric_limits<std::size_t>::max();
 
 bool is_volumetric(const std::string& key) { return key.rfind("volumetric", 0) == 0; }
 
-// Lagrange weights of the (at most three) nodes nearest to x, x clamped into the nodes' range.
-std::vector<std::pair<std::size_t, double>> lagrange(const std::vector<double>& nodes, double x) {
-  std::vector<std::pair<std::size_t, double>> out;
-  if (nodes.empty()) return out;
-  if (nodes.size() == 1) return {{0, 1.0}};
-  x = std::clamp(x, nodes.front(), nodes.back());
-  std::vector<std::size_t> order(nodes.size());
-  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(),
-                   [&](std::size_t a, std::size_t b) { return std::fabs(nodes[a] - x) < std::fabs(nodes[b] - x); });
-  order.resize(std::min<std::size_t>(3, order.size()));
-  for (std::size_t i : order) {
-    double w = 1.0;
-    for (std::size_t j : order)
-      if (j != i) w *= (x - nodes[j]) / (nodes[i] - nodes[j]);
-    out.push_back({i, w});
+// Monotone piecewise cubic Hermite interpolation (Fritsch-Carlson, the end slopes as SciPy's
+// PCHIP) of every feature at once: nodes x (sorted, distinct), values y[node] (one vector per
+// node). It never overshoots the nodes' values, so a response that saturates between two
+// screened values is not turned into a bulge beyond them, as a parabola through three
+// unevenly spaced points does.
+Eigen::VectorXd pchip(const std::vector<double>& x, const std::vector<Eigen::VectorXd>& y, double at) {
+  const std::size_t m = x.size();
+  if (m == 1) return y[0];
+  at = std::clamp(at, x.front(), x.back());
+  std::size_t k = 0;
+  while (k + 2 < m && at > x[k + 1]) ++k;
+  const double h = x[k + 1] - x[k], t = (at - x[k]) / h;
+  if (m == 2) return (1.0 - t) * y[0] + t * y[1];
+  const auto nf = y[0].size();
+  std::vector<double> hs(m - 1);
+  for (std::size_t i = 0; i + 1 < m; ++i) hs[i] = x[i + 1] - x[i];
+  Eigen::VectorXd out(nf);
+  for (Eigen::Index f = 0; f < nf; ++f) {
+    std::vector<double> d(m - 1), slope(m);
+    for (std::size_t i = 0; i + 1 < m; ++i) d[i] = (y[i + 1](f) - y[i](f)) / hs[i];
+    for (std::size_t i = 1; i + 1 < m; ++i) {
+      if (d[i - 1] * d[i] <= 0.0) {
+        slope[i] = 0.0;
+      } else {
+        const double w1 = 2.0 * hs[i] + hs[i - 1], w2 = hs[i] + 2.0 * hs[i - 1];
+        slope[i] = (w1 + w2) / (w1 / d[i - 1] + w2 / d[i]);
+      }
+    }
+    auto end = [](double h0, double h1, double d0, double d1) {
+      double s = ((2.0 * h0 + h1) * d0 - h0 * d1) / (h0 + h1);
+      if (s * d0 <= 0.0) s = 0.0;
+      else if (d0 * d1 <= 0.0 && std::fabs(s) > 3.0 * std::fabs(d0)) s = 3.0 * d0;
+      return s;
+    };
+    slope[0] = end(hs[0], hs[1], d[0], d[1]);
+    slope[m - 1] = end(hs[m - 2], hs[m - 3], d[m - 2], d[m - 3]);
+    const double t2 = t * t, t3 = t2 * t;
+    out(f) = (2 * t3 - 3 * t2 + 1) * y[k](f) + (t3 - 2 * t2 + t) * h * slope[k] + (-2 * t3 + 3 * t2) * y[k + 1](f) +
+             (t3 - t2) * h * slope[k + 1];
   }
   return out;
 }
@@ -177,12 +200,19 @@ Eigen::VectorXd EffectResponse::screened_change(std::size_t s, const std::vector
   for (std::size_t i = 0; i < axes_.size(); ++i) {
     const Axis& a = axes_[i];
     if (a.x.size() < 2) continue;
-    for (const auto& [node, w] : lagrange(a.x, i < x.size() ? x[i] : x_off_[i])) {
-      const std::size_t j = a.point[node];
-      if (j == kOff) continue;  // g = 0 at the off value, exactly (same seeds, same model)
-      g += w * g_[j][s];
-      var += (w * w) * var_[j][s];
-    }
+    const double at = std::clamp(i < x.size() ? x[i] : x_off_[i], a.x.front(), a.x.back());
+    // Values at the nodes: g = 0 at the off value, exactly (same seeds, same model).
+    std::vector<Eigen::VectorXd> y;
+    for (std::size_t node = 0; node < a.x.size(); ++node)
+      y.push_back(a.point[node] == kOff ? Eigen::VectorXd::Zero(nf) : g_[a.point[node]][s]);
+    g += pchip(a.x, y, at);
+    // The noise of the interpolated change, as for linear interpolation between the two
+    // nodes that bracket x.
+    std::size_t k = 0;
+    while (k + 2 < a.x.size() && at > a.x[k + 1]) ++k;
+    const double t = (at - a.x[k]) / (a.x[k + 1] - a.x[k]);
+    for (const auto& [node, w] : {std::pair<std::size_t, double>{k, 1.0 - t}, {k + 1, t}})
+      if (a.point[node] != kOff) var += (w * w) * var_[a.point[node]][s];
   }
   return g;
 }

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <set>
@@ -39,6 +40,18 @@ std::string shape_group(const Experiment& e) {
     key += fmt(";%.6g", c.x() / e.shape.sphere_radius) + fmt(",%.6g", c.y() / e.shape.sphere_radius) +
            fmt(",%.6g", c.z() / e.shape.sphere_radius);
   return key;
+}
+
+// The response scale of the staged diagnosis: stress features keep the comparison's (the
+// change is relative), volumetric strain gets a fixed 1e-3 (the change is absolute: the base
+// model's volumetric strain can be near zero, and its size differs between the screening and
+// the full design).
+constexpr double kVolumetricScale = 1e-3;
+FeatureSamples response_features(const Experiment& e, const SimulatedBand& band, const MisfitOptions& mo) {
+  FeatureSamples f = feature_samples(e, band, mo);
+  for (std::size_t i = 0; i < f.keys.size(); ++i)
+    if (f.keys[i].rfind("volumetric", 0) == 0) f.scale(static_cast<Eigen::Index>(i)) = kVolumetricScale;
+  return f;
 }
 
 // Screening points of one effect: per parameter the two ends of its range when its off value
@@ -176,7 +189,7 @@ struct Staged {
       t.group = shape_group(e);
       t.confining_pressure_Pa = e.confining_pressure_Pa;
       t.n_particles = e.n_particles;
-      const FeatureSamples f = feature_samples(e, d.baseline.bands[i], mo);
+      const FeatureSamples f = response_features(e, d.baseline.bands[i], mo);
       t.keys = f.keys;
       t.base_mean = f.mean();
       t.measured = f.measured;
@@ -219,7 +232,7 @@ struct Staged {
       s.id = e.id;
       s.group = shape_group(e);
       s.confining_pressure_Pa = e.confining_pressure_Pa;
-      s.base = feature_samples(e, ev.bands[i], mo);
+      s.base = response_features(e, ev.bands[i], mo);
       s.seeds = ev.replicate_seeds[i];
       // One screening replicate's relative variance: the full design's (well estimated,
       // pooled over experiments and seeds) times the size ratio (scatter variance ~ 1/size).
@@ -327,7 +340,7 @@ struct Staged {
       p.ok = evs[j].ok;
       if (p.ok)
         for (std::size_t e = 0; e < screen.experiments.size(); ++e) {
-          p.experiments.push_back(feature_samples(screen.experiments[e], evs[j].bands[e], mo));
+          p.experiments.push_back(response_features(screen.experiments[e], evs[j].bands[e], mo));
           p.seeds.push_back(evs[j].replicate_seeds[e]);
         }
       else
@@ -344,6 +357,16 @@ struct Staged {
                                                        o.staged.response));
       c.responses = {c.own.front().get()};
       c.screened = true;
+      if (std::getenv("GRANEVO_DEBUG_STAGED")) {
+        for (const auto& t : target.experiments)
+          for (double xv : {0.0, 0.25, 0.5, 0.75, 1.0}) {
+            std::vector<double> x(static_cast<std::size_t>(c.k), xv);
+            const auto ch = c.own.front()->change(t, x);
+            std::fprintf(stderr, "[staged] %s %s x=%.2f g:", c.name.c_str(), t.id.c_str(), xv);
+            for (Eigen::Index f = 0; f < ch.g.size(); ++f) std::fprintf(stderr, " %.3f(%.3f)", ch.g(f), std::sqrt(ch.var(f)));
+            std::fprintf(stderr, "\n");
+          }
+      }
       c.summary.usable = c.own.front()->usable();
       c.summary.decorrelation = c.own.front()->decorrelation();
       if (!c.summary.usable) continue;
@@ -353,6 +376,15 @@ struct Staged {
   }
 
   void summarise_fit(Candidate& c) {
+    if (c.effects.size() == 1 && c.k == 1) {
+      c.summary.profile_x.clear(), c.summary.profile_gain.clear(), c.summary.profile_sd.clear();
+      for (int i = 0; i <= 10; ++i) {
+        const ResponseFit f = predict_response(target, terms(c), {{0.1 * i}}, o.staged.response);
+        c.summary.profile_x.push_back(0.1 * i);
+        c.summary.profile_gain.push_back(f.gain);
+        c.summary.profile_sd.push_back(f.gain_sd);
+      }
+    }
     c.summary.x = c.values_at(c.fit.x);
     c.summary.values = space_of(c).from_normalised(c.summary.x);
     c.summary.predicted_gain = c.fit.gain;
@@ -433,7 +465,7 @@ struct Staged {
         if (evs[j].ok && c.effects.size() == 1 && c.k > 0) {
           std::vector<FeatureSamples> observed;
           for (std::size_t e = 0; e < data.experiments.size(); ++e)
-            observed.push_back(feature_samples(data.experiments[e], evs[j].bands[e], fit_eval.comparison.misfit));
+            observed.push_back(response_features(data.experiments[e], evs[j].bands[e], fit_eval.comparison.misfit));
           c.own.front()->calibrate_transfer(target, {xs[i]}, {observed});
         }
       }
@@ -485,6 +517,18 @@ struct Staged {
     }
   }
 
+  // The model-discrepancy scale a candidate would face if its optimistic bound came true: the
+  // smaller of the current one and its own predicted chi2 per degree of freedom (a candidate
+  // that explains the data would leave no discrepancy).
+  double optimistic_dispersion(const Candidate& c) const {
+    if (!o.selection.model_discrepancy) return 1.0;
+    const double chi2 = std::max(0.0, target.base_chi2() - c.fit.optimistic_gain);
+    const int dof = std::max(1, n_bins - c.k);
+    const double own = chi_square_survival(chi2, dof) < o.selection.fit_alpha ? std::max(1.0, chi2 / dof) : 1.0;
+    return std::min(dispersion(), own);
+  }
+  double bound_of(const Candidate& c) const { return c.fit.optimistic_gain / optimistic_dispersion(c) - c.charge; }
+
   // Criterion gain of a judged candidate, scaled by the current model-discrepancy estimate.
   double dispersion() const {
     const FitSummary& b = validate ? summarize(d.validation_baseline.comparison) : summarize(d.baseline.comparison);
@@ -517,9 +561,7 @@ struct Staged {
     std::vector<Candidate*> order;
     for (auto& c : list)
       if (!c.failed && c.summary.usable && !c.refined) order.push_back(&c);
-    std::stable_sort(order.begin(), order.end(), [](const Candidate* a, const Candidate* b) {
-      return a->fit.optimistic_gain - a->charge > b->fit.optimistic_gain - b->charge;
-    });
+    std::stable_sort(order.begin(), order.end(), [&](const Candidate* a, const Candidate* b) { return bound_of(*a) > bound_of(*b); });
     int refined = 0;
     for (std::size_t at = 0; at < order.size(); ++at) {
       Candidate& c = *order[at];
@@ -527,11 +569,11 @@ struct Staged {
       const double best = std::max(best_judged(singles, disp), best_judged(pairs, disp));
       const double need = best >= o.selection.resolve_threshold ? best - o.selection.runner_up_margin
                                                                 : o.selection.resolve_threshold;
-      const double bound = c.fit.optimistic_gain / disp - c.charge;
+      const double bound = bound_of(c);
       if (bound < need) {
         for (std::size_t rest = at; rest < order.size(); ++rest) {
           Candidate& r = *order[rest];
-          const double b = r.fit.optimistic_gain / disp - r.charge;
+          const double b = bound_of(r);
           r.summary.reason = "stopped at screening: it could gain at most " + fmt("%.3g", b) + " after its charge, " +
                              (best >= o.selection.resolve_threshold
                                   ? "not within the margin of the best judged candidate (" + fmt("%.3g", best) + " - " +
@@ -630,7 +672,9 @@ struct Staged {
       return f;
     }
     f.screened_out = true;
-    f.optimistic_gain = c.result.screened_out ? c.result.optimistic_gain : c.fit.optimistic_gain;
+    // The bound as the stopping rule saw it (scaled by the optimistic model discrepancy),
+    // in -2 ln L before the charge.
+    f.optimistic_gain = c.result.screened_out ? c.result.optimistic_gain : bound_of(c) + c.charge;
     f.message = c.summary.reason;
     const ParameterSpace space = space_of(c);
     if (!c.summary.values.empty())

@@ -191,6 +191,9 @@ struct ScreeningSummary {
   double gain_sd = 0.0;
   double optimistic_gain = 0.0;
   double decorrelation = 1.0;
+  /// One-parameter effects: the predicted gain (and its sd) at 11 evenly spaced normalised
+  /// values of the parameter, 0 to 1: how the misfit responds along it.
+  std::vector<double> profile_x, profile_gain, profile_sd;
   double charge = 0.0;              ///< the criterion's charge for its parameters
   bool refined = false;
   std::string reason;               ///< why it was refined or stopped

@@ -73,10 +73,12 @@ struct ResponseOptions {
 };
 
 /// What the screening of one effect says about its parameters' effect on each feature.
-/// Along each parameter axis the relative change g = (mean(x) - mean(off)) / scale is
-/// interpolated (quadratic through the off value, where g = 0, and the nearest two screened
-/// values); several parameters add up. Between experiments of the same group that were not
-/// screened, g is interpolated linearly in log confining pressure.
+/// Along each parameter axis the change g = (mean(x) - mean(off)) / scale (relative for
+/// stress features; for volumetric strain, whose base value may be near zero, in units of
+/// the scale the caller chose) is interpolated monotonically (piecewise cubic Hermite,
+/// PCHIP, through the off value, where g = 0, and the screened values: no overshoot between
+/// unevenly spaced values); several parameters add up. Between experiments of the same group
+/// that were not screened, g is interpolated linearly in log confining pressure.
 class EffectResponse {
 public:
   EffectResponse(std::vector<double> x_off, const std::vector<ScreenedExperiment>& screened,
