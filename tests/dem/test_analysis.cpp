@@ -122,6 +122,53 @@ TEST_CASE("unload-reload modulus is the slope of the unloading branch", "[unit]"
   CHECK(m.secants.at(1).modulus_Pa == Approx((sigma_05 - kP0) / 0.005));
 }
 
+TEST_CASE("several unload-reload cycles: a modulus per cycle, cycles inferred from the phases", "[unit]") {
+  // Loading at 20 MPa; cycle k reverses at 0.2 % + 0.3 % k, unloads by 0.05 % at E_k and
+  // reloads at 0.8 E_k back to the reversal.
+  StressStrainCurve c;
+  const double d = 2.5e-5;
+  double eps = 0, sigma = kP0;
+  push(c, eps, sigma);
+  const std::vector<double> e_ur{100e6, 150e6, 200e6};
+  std::vector<double> reversals;
+  for (std::size_t k = 0; k < e_ur.size(); ++k) {
+    for (int i = 0; i < 120 - (k ? 0 : 40); ++i) eps += d, sigma += 20e6 * d, push(c, eps, sigma);
+    reversals.push_back(eps);
+    const double top = sigma;
+    for (int i = 1; i <= 20; ++i) push(c, eps - d * i, top - e_ur[k] * d * i, LoadPhase::Unloading);
+    const double low = top - e_ur[k] * d * 20;
+    for (int i = 1; i <= 20; ++i) push(c, eps - d * 20 + d * i, low + 0.8 * e_ur[k] * d * i, LoadPhase::Reloading);
+    sigma = top;
+  }
+  for (int i = 0; i < 20; ++i) eps += d, sigma += 20e6 * d, push(c, eps, sigma);
+  const Moduli m = analyse_moduli(c, AnalysisSettings{});
+  REQUIRE(m.cycles.size() == 3);
+  for (std::size_t k = 0; k < 3; ++k) {
+    INFO("cycle " << k);
+    CHECK(m.cycles[k].cycle == static_cast<int>(k));
+    CHECK(m.cycles[k].unloading_Pa == Approx(e_ur[k]));
+    CHECK(m.cycles[k].reloading_Pa == Approx(0.8 * e_ur[k]));
+    CHECK(m.cycles[k].secant_Pa == Approx(e_ur[k]));
+    CHECK(m.cycles[k].reversal_strain == Approx(reversals[k]));
+    CHECK(m.cycles[k].turning_strain == Approx(reversals[k] - 20 * d));
+    CHECK(m.cycles[k].unloading_points == 20);
+  }
+  CHECK(m.unload_reload_Pa == Approx(e_ur[0]));  // the first cycle's, as before
+  CHECK(m.small_strain_slope_Pa == Approx(20e6));
+  // Inferred cycle column: loading segments count the cycles before them.
+  const std::vector<int> k = cycle_indices(c);
+  CHECK(k.front() == 0);
+  CHECK(k.back() == 3);
+  for (std::size_t i = 0; i < c.size(); ++i)
+    if (c.phase[i] != static_cast<int>(LoadPhase::Loading))
+      CHECK((k[i] >= 0 && k[i] <= 2 && i > 0 && (k[i] == k[i - 1] || c.phase[i - 1] == 0)));
+  // An explicit column is used as given; a wrong-length one is an error.
+  c.cycle = k;
+  CHECK(cycle_indices(c) == k);
+  c.cycle.pop_back();
+  CHECK_THROWS(analyse_moduli(c, AnalysisSettings{}));
+}
+
 TEST_CASE("curve figures: peak and lateral stress error", "[unit]") {
   StressStrainCurve c;
   push(c, 0, kP0, LoadPhase::Loading, kP0);

@@ -86,3 +86,46 @@ TEST_CASE("protocol errors name the key path and the value", "[unit]") {
   CHECK(error_of(json::array()).find("protocol: must be a JSON object") == 0);
   CHECK(error_of({{"contact", {{"normal_model", "hooke stiffness"}}}}).find("must be one word") != std::string::npos);
 }
+
+TEST_CASE("unload-reload cycles: the single-cycle keys, a list of cycles, and their errors", "[unit]") {
+  // The original one-cycle keys still mean one cycle.
+  const TriaxialProtocol one = TriaxialProtocol::from_json(
+      {{"loading", {{"unload_reload", {{"enabled", true}, {"at_strain", 0.002}, {"amplitude", 0.0004}}}}}});
+  REQUIRE(one.loading.unload_reload.schedule().size() == 1);
+  CHECK(one.loading.unload_reload.schedule()[0].at_strain == 0.002);
+  CHECK(one.loading.unload_reload.schedule()[0].amplitude == 0.0004);
+  CHECK(TriaxialProtocol{}.loading.unload_reload.schedule().empty());
+  // A list of cycles switches them on by itself, and round-trips.
+  const json list = {{"loading",
+                      {{"final_strain", 0.02},
+                       {"unload_reload",
+                        {{"cycles", {{{"at_strain", 0.002}, {"amplitude", 0.0005}}, {{"at_strain", 0.01}, {"amplitude", 0.002}}}}}}}}};
+  const TriaxialProtocol many = TriaxialProtocol::from_json(list);
+  const auto schedule = many.loading.unload_reload.schedule();
+  REQUIRE(schedule.size() == 2);
+  CHECK(schedule[1].at_strain == 0.01);
+  CHECK(schedule[1].amplitude == 0.002);
+  CHECK(TriaxialProtocol::from_json(many.to_json()).to_json() == many.to_json());
+  // "enabled": false keeps a listed schedule off (what a packing probe does).
+  json off = list;
+  off["loading"]["unload_reload"]["enabled"] = false;
+  CHECK(TriaxialProtocol::from_json(off).loading.unload_reload.schedule().empty());
+  // Errors name the cycle.
+  json bad = list;
+  bad["loading"]["unload_reload"]["cycles"][1] = {{"at_strain", 0.0015}, {"amplitude", 0.001}};
+  CHECK(error_of(bad).find("protocol.loading.unload_reload.cycles[1].at_strain: must be above the previous cycle's") == 0);
+  bad = list;
+  bad["loading"]["unload_reload"]["cycles"][0]["amplitude"] = 0.003;
+  CHECK(error_of(bad) == "protocol.loading.unload_reload.cycles[0].amplitude: must be < its at_strain, got 0.003");
+  bad = list;
+  bad["loading"]["unload_reload"]["cycles"][1]["at_strain"] = 0.05;
+  CHECK(error_of(bad) == "protocol.loading.unload_reload.cycles[1].at_strain: must be < loading.final_strain, got 0.05");
+  bad = list;
+  bad["loading"]["unload_reload"]["cycles"][0]["strain"] = 0.001;
+  CHECK(error_of(bad).find("protocol.loading.unload_reload.cycles[0].strain: is not a known key") == 0);
+  // The unload-reload estimator accepts a list of cycles.
+  json est = list;
+  est["analysis"]["estimator"] = "unload-reload";
+  CHECK(error_of(est) == "no error");
+}
+

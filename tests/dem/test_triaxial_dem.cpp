@@ -285,3 +285,42 @@ TEST_CASE("granevo triaxial writes its outputs and exits non-zero for a broken t
   CHECK(bj.at("status") == "failed");
   CHECK(bj.at("message").get<std::string>().find("Unknown command: bogus_command") != std::string::npos);
 }
+
+TEST_CASE("several unload-reload cycles in one test: every sample tagged, a modulus per cycle", "[dem]") {
+  TriaxialProtocol p = quick_protocol(100, 0.005);
+  p.loading.unload_reload.cycles = {{0.002, 0.0003}, {0.004, 0.0004}};
+  p.loading.unload_reload.enabled = true;
+  RunOptions o;
+  o.run_dir = dem_run_dir("cycles");
+  const TriaxialResult r = run_triaxial(Particle::from_shape("tri"), p, 6, o);
+  INFO(r.message);
+  REQUIRE(r.ok());
+  // The branches come in order: loading 0, unloading 0, reloading 0, loading 1, ..., loading 2.
+  std::vector<std::pair<int, int>> branches;
+  for (std::size_t i = 0; i < r.curve.size(); ++i)
+    if (branches.empty() || branches.back() != std::make_pair(r.curve.phase[i], r.curve.cycle[i]))
+      branches.emplace_back(r.curve.phase[i], r.curve.cycle[i]);
+  const std::vector<std::pair<int, int>> expected{{0, 0}, {1, 0}, {2, 0}, {0, 1}, {1, 1}, {2, 1}, {0, 2}};
+  CHECK(branches == expected);
+  REQUIRE(r.moduli.cycles.size() == 2);
+  for (std::size_t k = 0; k < 2; ++k) {
+    const CycleModulus& c = r.moduli.cycles[k];
+    const UnloadReloadCycle& want = p.loading.unload_reload.cycles[k];
+    INFO("cycle " << k << ": reversal " << c.reversal_strain << ", turning " << c.turning_strain << ", unloading "
+                  << c.unloading_Pa << " Pa, secant " << c.secant_Pa << " Pa, loading " << r.moduli.small_strain_slope_Pa);
+    // The platen reverses at the requested strain (the last sample before the reversal is up
+    // to one sample interval earlier) and turns back after the amplitude.
+    CHECK(c.reversal_strain == Approx(want.at_strain).margin(1.5 * p.loading.sample_strain));
+    CHECK(c.reversal_strain - c.turning_strain == Approx(want.amplitude).margin(2 * p.loading.sample_strain));
+    // Unloading probes the contacts: stiffer than the loading path, which has softened by
+    // friction up to the reversal (its secant there).
+    const double loading_secant = (c.reversal_stress_Pa - r.curve.axial_stress_Pa.front()) / c.reversal_strain;
+    CHECK(c.unloading_Pa > 1.2 * loading_secant);
+    CHECK(c.secant_Pa > loading_secant);
+    CHECK(c.unloading_points >= 5);
+  }
+  CHECK(r.moduli.unload_reload_Pa == r.moduli.cycles[0].unloading_Pa);
+  // The CSV carries the cycle column.
+  const std::string csv = io::read_text(o.run_dir / "stress_strain.csv");
+  CHECK(csv.rfind("axial_strain,axial_stress_Pa,lateral_stress_Pa,volumetric_strain,packing_fraction,phase,cycle\n", 0) == 0);
+}

@@ -26,8 +26,23 @@ double stress_at_zero(const StressStrainCurve& c) { return c.size() ? c.axial_st
 void StressStrainCurve::check() const {
   const std::size_t n = axial_strain.size();
   if (axial_stress_Pa.size() != n || lateral_stress_Pa.size() != n || volumetric_strain.size() != n ||
-      packing_fraction.size() != n || phase.size() != n)
+      packing_fraction.size() != n || phase.size() != n || !(cycle.empty() || cycle.size() == n))
     throw std::invalid_argument("StressStrainCurve: columns of different lengths");
+}
+
+std::vector<int> cycle_indices(const StressStrainCurve& c) {
+  if (c.cycle.size() == c.size()) return c.cycle;
+  std::vector<int> out(c.size(), 0);
+  int completed = 0, current = -1;
+  int previous = static_cast<int>(LoadPhase::Loading);
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const int ph = c.phase[i];
+    if (ph == static_cast<int>(LoadPhase::Unloading) && previous != ph) current = completed++;
+    if (ph == static_cast<int>(LoadPhase::Loading)) out[i] = completed;
+    else out[i] = std::max(current, 0);
+    previous = ph;
+  }
+  return out;
 }
 
 LineFit fit_line(const std::vector<double>& x, const std::vector<double>& y) {
@@ -177,13 +192,43 @@ Moduli analyse_moduli(const StressStrainCurve& c, const AnalysisSettings& s) {
   m.hyperbolic_Pa = h.initial_modulus_Pa;
   m.hyperbolic_rms_Pa = h.rms_residual_Pa;
 
-  std::vector<double> ux, uy, rx, ry;
+  // Per cycle: the unloading and reloading branches, the reversal before them.
+  const std::vector<int> cycle = cycle_indices(c);
+  struct Branches {
+    std::vector<double> ux, uy, rx, ry;
+    double reversal_strain = kNaN, reversal_stress = kNaN;
+  };
+  std::vector<Branches> branches;
   for (std::size_t i = 0; i < c.size(); ++i) {
-    if (c.phase[i] == static_cast<int>(LoadPhase::Unloading)) ux.push_back(c.axial_strain[i]), uy.push_back(c.axial_stress_Pa[i]);
-    if (c.phase[i] == static_cast<int>(LoadPhase::Reloading)) rx.push_back(c.axial_strain[i]), ry.push_back(c.axial_stress_Pa[i]);
+    const int ph = c.phase[i];
+    if (ph == static_cast<int>(LoadPhase::Loading)) continue;
+    const auto k = static_cast<std::size_t>(std::max(cycle[i], 0));
+    if (branches.size() <= k) branches.resize(k + 1);
+    Branches& b = branches[k];
+    if (ph == static_cast<int>(LoadPhase::Unloading)) {
+      if (b.ux.empty() && i > 0) b.reversal_strain = c.axial_strain[i - 1], b.reversal_stress = c.axial_stress_Pa[i - 1];
+      b.ux.push_back(c.axial_strain[i]), b.uy.push_back(c.axial_stress_Pa[i]);
+    } else {
+      b.rx.push_back(c.axial_strain[i]), b.ry.push_back(c.axial_stress_Pa[i]);
+    }
   }
-  m.unload_reload_Pa = ux.size() >= 3 ? fit_line(ux, uy).slope : kNaN;
-  m.reload_Pa = rx.size() >= 3 ? fit_line(rx, ry).slope : kNaN;
+  for (std::size_t k = 0; k < branches.size(); ++k) {
+    const Branches& b = branches[k];
+    if (b.ux.empty()) continue;  // a reloading branch without unloading is no cycle
+    CycleModulus cm;
+    cm.cycle = static_cast<int>(k);
+    cm.reversal_strain = b.reversal_strain, cm.reversal_stress_Pa = b.reversal_stress;
+    const auto lowest = std::min_element(b.ux.begin(), b.ux.end()) - b.ux.begin();
+    cm.turning_strain = b.ux[lowest], cm.turning_stress_Pa = b.uy[lowest];
+    cm.unloading_points = static_cast<int>(b.ux.size());
+    cm.reloading_points = static_cast<int>(b.rx.size());
+    cm.unloading_Pa = b.ux.size() >= 3 ? fit_line(b.ux, b.uy).slope : kNaN;
+    cm.reloading_Pa = b.rx.size() >= 3 ? fit_line(b.rx, b.ry).slope : kNaN;
+    const double span = cm.reversal_strain - cm.turning_strain;
+    cm.secant_Pa = span > 0 ? (cm.reversal_stress_Pa - cm.turning_stress_Pa) / span : kNaN;
+    m.cycles.push_back(cm);
+  }
+  if (!m.cycles.empty()) m.unload_reload_Pa = m.cycles.front().unloading_Pa, m.reload_Pa = m.cycles.front().reloading_Pa;
   return m;
 }
 

@@ -76,6 +76,12 @@ PropertyValue property_from_json(const json& j, const std::string& where) {
 
 }  // namespace
 
+std::vector<UnloadReloadCycle> UnloadReloadSettings::schedule() const {
+  if (!enabled) return {};
+  if (!cycles.empty()) return cycles;
+  return {UnloadReloadCycle{at_strain, amplitude}};
+}
+
 TriaxialProtocol TriaxialProtocol::fitness() {
   TriaxialProtocol p;
   p.loading.final_strain = 0.003;
@@ -195,13 +201,27 @@ void TriaxialProtocol::validate(const std::string& where) const {
   positive(loading.sample_strain, p + "loading.sample_strain");
   require(loading.sample_strain <= loading.final_strain / 10.0, p + "loading.sample_strain",
           "must be <= loading.final_strain / 10", loading.sample_strain);
-  if (loading.unload_reload.enabled) {
-    positive(loading.unload_reload.at_strain, p + "loading.unload_reload.at_strain");
-    positive(loading.unload_reload.amplitude, p + "loading.unload_reload.amplitude");
-    require(loading.unload_reload.amplitude < loading.unload_reload.at_strain, p + "loading.unload_reload.amplitude",
-            "must be < loading.unload_reload.at_strain", loading.unload_reload.amplitude);
-    require(loading.unload_reload.at_strain < loading.final_strain, p + "loading.unload_reload.at_strain",
-            "must be < loading.final_strain", loading.unload_reload.at_strain);
+  {
+    const auto& ur = loading.unload_reload;
+    const std::string key = p + "loading.unload_reload";
+    if (ur.enabled && ur.cycles.empty()) {
+      positive(ur.at_strain, key + ".at_strain");
+      positive(ur.amplitude, key + ".amplitude");
+      require(ur.amplitude < ur.at_strain, key + ".amplitude", "must be < loading.unload_reload.at_strain", ur.amplitude);
+      require(ur.at_strain < loading.final_strain, key + ".at_strain", "must be < loading.final_strain", ur.at_strain);
+    }
+    for (std::size_t i = 0; i < ur.cycles.size(); ++i) {
+      const auto& c = ur.cycles[i];
+      const std::string at = key + ".cycles[" + std::to_string(i) + "]";
+      positive(c.at_strain, at + ".at_strain");
+      positive(c.amplitude, at + ".amplitude");
+      require(c.amplitude < c.at_strain, at + ".amplitude", "must be < its at_strain", c.amplitude);
+      require(c.at_strain < loading.final_strain, at + ".at_strain", "must be < loading.final_strain", c.at_strain);
+      if (i > 0)
+        require(c.at_strain > ur.cycles[i - 1].at_strain, at + ".at_strain",
+                "must be above the previous cycle's at_strain (" + to_message(ur.cycles[i - 1].at_strain) + ")",
+                c.at_strain);
+    }
   }
 
   positive(analysis.small_strain_window, p + "analysis.small_strain_window");
@@ -215,7 +235,7 @@ void TriaxialProtocol::validate(const std::string& where) const {
     const std::string key = p + "analysis.secant_strains[" + std::to_string(i) + "]";
     positive(analysis.secant_strains[i], key);  // beyond loading.final_strain it comes out NaN
   }
-  if (analysis.estimator == ModulusEstimator::UnloadReload && !loading.unload_reload.enabled)
+  if (analysis.estimator == ModulusEstimator::UnloadReload && loading.unload_reload.schedule().empty())
     throw InputError(p + "analysis.estimator", "unload-reload needs loading.unload_reload.enabled = true",
                      "'unload-reload'");
 
@@ -243,6 +263,8 @@ json TriaxialProtocol::to_json() const {
   json fragments = json::array();
   for (const auto& f : deck.fragments) fragments.push_back({{"hook", f.hook}, {"text", f.text}});
   auto opt = [](const std::optional<double>& v) { return v ? json(*v) : json(nullptr); };
+  json cycles = json::array();
+  for (const auto& c : loading.unload_reload.cycles) cycles.push_back({{"at_strain", c.at_strain}, {"amplitude", c.amplitude}});
   return {
       {"particles",
        {{"count", particles.count},
@@ -296,7 +318,8 @@ json TriaxialProtocol::to_json() const {
         {"unload_reload",
          {{"enabled", loading.unload_reload.enabled},
           {"at_strain", loading.unload_reload.at_strain},
-          {"amplitude", loading.unload_reload.amplitude}}}}},
+          {"amplitude", loading.unload_reload.amplitude},
+          {"cycles", cycles}}}}},
       {"analysis",
        {{"estimator", to_string(analysis.estimator)},
         {"small_strain_window", analysis.small_strain_window},
@@ -385,9 +408,25 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
     s.read("ramp_strain", p.loading.ramp_strain);
     s.read("sample_strain", p.loading.sample_strain);
     s.object("unload_reload", [&](detail::ObjectReader& u) {
-      u.read("enabled", p.loading.unload_reload.enabled);
-      u.read("at_strain", p.loading.unload_reload.at_strain);
-      u.read("amplitude", p.loading.unload_reload.amplitude);
+      auto& ur = p.loading.unload_reload;
+      u.read("enabled", ur.enabled);
+      u.read("at_strain", ur.at_strain);
+      u.read("amplitude", ur.amplitude);
+      const bool enabled_given = u.has("enabled");
+      if (const json* list = u.find("cycles")) {
+        if (!list->is_array()) throw InputError(u.path("cycles"), "must be an array of {at_strain, amplitude}", list->dump());
+        ur.cycles.clear();
+        for (std::size_t i = 0; i < list->size(); ++i) {
+          UnloadReloadCycle c;
+          detail::ObjectReader e((*list)[i], u.path("cycles") + "[" + std::to_string(i) + "]");
+          e.read("at_strain", c.at_strain);
+          e.read("amplitude", c.amplitude);
+          e.finish();
+          ur.cycles.push_back(c);
+        }
+        // A list of cycles switches them on unless "enabled" says otherwise.
+        if (!enabled_given && !ur.cycles.empty()) ur.enabled = true;
+      }
     });
   });
   r.object("analysis", [&](detail::ObjectReader& s) {

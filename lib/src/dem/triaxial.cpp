@@ -30,6 +30,18 @@ double number(const json& j, const char* key) {
 json moduli_to_json(const Moduli& m) {
   json secants = json::array();
   for (const auto& s : m.secants) secants.push_back({{"strain", s.strain}, {"modulus_Pa", number(s.modulus_Pa)}});
+  json cycles = json::array();
+  for (const auto& c : m.cycles)
+    cycles.push_back({{"cycle", c.cycle},
+                      {"reversal_strain", number(c.reversal_strain)},
+                      {"reversal_stress_Pa", number(c.reversal_stress_Pa)},
+                      {"turning_strain", number(c.turning_strain)},
+                      {"turning_stress_Pa", number(c.turning_stress_Pa)},
+                      {"unloading_Pa", number(c.unloading_Pa)},
+                      {"reloading_Pa", number(c.reloading_Pa)},
+                      {"secant_Pa", number(c.secant_Pa)},
+                      {"unloading_points", c.unloading_points},
+                      {"reloading_points", c.reloading_points}});
   return {{"small_strain_slope_Pa", number(m.small_strain_slope_Pa)},
           {"initial_slope_Pa", number(m.initial_slope_Pa)},
           {"secants", secants},
@@ -37,6 +49,7 @@ json moduli_to_json(const Moduli& m) {
           {"hyperbolic_rms_Pa", number(m.hyperbolic_rms_Pa)},
           {"unload_reload_Pa", number(m.unload_reload_Pa)},
           {"reload_Pa", number(m.reload_Pa)},
+          {"cycles", cycles},
           {"window_points", m.window_points},
           {"small_window_points", m.small_window_points}};
 }
@@ -51,6 +64,21 @@ Moduli moduli_from_json(const json& j) {
   m.hyperbolic_rms_Pa = number(j, "hyperbolic_rms_Pa");
   m.unload_reload_Pa = number(j, "unload_reload_Pa");
   m.reload_Pa = number(j, "reload_Pa");
+  if (j.contains("cycles"))
+    for (const auto& c : j["cycles"]) {
+      CycleModulus cm;
+      cm.cycle = c.value("cycle", 0);
+      cm.reversal_strain = number(c, "reversal_strain");
+      cm.reversal_stress_Pa = number(c, "reversal_stress_Pa");
+      cm.turning_strain = number(c, "turning_strain");
+      cm.turning_stress_Pa = number(c, "turning_stress_Pa");
+      cm.unloading_Pa = number(c, "unloading_Pa");
+      cm.reloading_Pa = number(c, "reloading_Pa");
+      cm.secant_Pa = number(c, "secant_Pa");
+      cm.unloading_points = c.value("unloading_points", 0);
+      cm.reloading_points = c.value("reloading_points", 0);
+      m.cycles.push_back(cm);
+    }
   m.window_points = j.value("window_points", 0);
   m.small_window_points = j.value("small_window_points", 0);
   return m;
@@ -119,7 +147,9 @@ json TriaxialResult::to_json(bool with_curve) const {
   };
   if (with_curve) {
     json c = {{"axial_strain", json::array()}, {"axial_stress_Pa", json::array()}, {"lateral_stress_Pa", json::array()},
-              {"volumetric_strain", json::array()}, {"packing_fraction", json::array()}, {"phase", json::array()}};
+              {"volumetric_strain", json::array()}, {"packing_fraction", json::array()}, {"phase", json::array()},
+              {"cycle", json::array()}};
+    const std::vector<int> cycle = cycle_indices(curve);
     for (std::size_t i = 0; i < curve.size(); ++i) {
       c["axial_strain"].push_back(curve.axial_strain[i]);
       c["axial_stress_Pa"].push_back(curve.axial_stress_Pa[i]);
@@ -127,6 +157,7 @@ json TriaxialResult::to_json(bool with_curve) const {
       c["volumetric_strain"].push_back(curve.volumetric_strain[i]);
       c["packing_fraction"].push_back(curve.packing_fraction[i]);
       c["phase"].push_back(curve.phase[i]);
+      c["cycle"].push_back(cycle[i]);
     }
     j["curve"] = c;
   }
@@ -190,6 +221,8 @@ TriaxialResult TriaxialResult::from_json(const json& j) {
     r.curve.volumetric_strain = col("volumetric_strain");
     r.curve.packing_fraction = col("packing_fraction");
     for (const auto& x : c.at("phase")) r.curve.phase.push_back(x.get<int>());
+    if (c.contains("cycle"))
+      for (const auto& x : c.at("cycle")) r.curve.cycle.push_back(x.get<int>());
   }
   return r;
 }
@@ -253,11 +286,12 @@ void check_triaxial_input(const Particle& particle, const TriaxialProtocol& p) {
 
 void write_curve_csv(const StressStrainCurve& c, const fs::path& path) {
   io::write_file(path, [&](std::ostream& out) {
-    out << "axial_strain,axial_stress_Pa,lateral_stress_Pa,volumetric_strain,packing_fraction,phase\n";
+    out << "axial_strain,axial_stress_Pa,lateral_stress_Pa,volumetric_strain,packing_fraction,phase,cycle\n";
     out << std::setprecision(10);
+    const std::vector<int> cycle = cycle_indices(c);
     for (std::size_t i = 0; i < c.size(); ++i)
       out << c.axial_strain[i] << ',' << c.axial_stress_Pa[i] << ',' << c.lateral_stress_Pa[i] << ','
-          << c.volumetric_strain[i] << ',' << c.packing_fraction[i] << ',' << c.phase[i] << '\n';
+          << c.volumetric_strain[i] << ',' << c.packing_fraction[i] << ',' << c.phase[i] << ',' << cycle[i] << '\n';
   });
 }
 

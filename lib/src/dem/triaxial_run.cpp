@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "granevo/dem/deck.hpp"
@@ -74,6 +75,13 @@ private:
 
 std::string fmt(double v) { return deck_number(v); }
 
+// Where a branch of the loading path starts: samples after `step` belong to it.
+struct PhaseMark {
+  long long step = 0;
+  int phase = 0;
+  int cycle = 0;
+};
+
 // One packing attempt and, if it is clean, the compression test on it.
 class Test {
 public:
@@ -121,7 +129,7 @@ public:
     stage("finish");
   }
 
-  const std::vector<long long>& phase_steps() const { return phase_steps_; }
+  const std::vector<PhaseMark>& phase_marks() const { return phase_marks_; }
   double z0() const { return z0_; }
   double h0() const { return h0_; }
   double a0() const { return a0_; }
@@ -443,39 +451,57 @@ private:
     h0_ = height_;
     a0_ = section_;
     start_step_ = std::llround(*e_.variable("granevo_step"));
-    phase_steps_ = {start_step_};
+    phase_marks_ = {{start_step_, static_cast<int>(LoadPhase::Loading), 0}};
     e_.command("echo log");
     stage("shear");
     e_.command("echo none");
 
     const double v = p_.loading.strain_rate_per_s * h0_;
     const double final_strain = p_.loading.final_strain;
-    const auto& ur = p_.loading.unload_reload;
+    const std::vector<UnloadReloadCycle> cycles = p_.loading.unload_reload.schedule();
     const double ramp_strain = p_.loading.ramp_strain;
     ramp(0.0, v, ramp_strain);
     set_top_velocity(v);
-    bool cycled = !ur.enabled;
+    std::size_t next_cycle = 0;
     bool first = true;
+    const auto mark = [&](LoadPhase phase, int cycle) {
+      phase_marks_.push_back({start_step_ + steps_since_start(), static_cast<int>(phase), cycle});
+    };
+    const double strain_per_step = v * dt_ / h0_;
+    // Runs at platen speed +-v until the strain reaches `target` (to half a step).
+    const auto run_to = [&](double target, double direction) {
+      bool init = true;
+      while (direction * (target - strain()) > 0.5 * strain_per_step) {
+        const long long left = std::llround(direction * (target - strain()) / strain_per_step);
+        advance(std::clamp<long long>(left, 1, p_.servo.update_steps), std::exchange(init, false));
+      }
+    };
     while (strain() < final_strain) {
-      if (!cycled && strain() >= ur.at_strain) {
-        // Unload by `amplitude` (ramps included), then reload past the cycle's peak.
+      if (next_cycle < cycles.size()) {
+        // The platen slows down over `span` so that it reverses at the cycle's strain.
+        const UnloadReloadCycle& ur = cycles[next_cycle];
         const double span = std::min(ramp_strain, 0.25 * ur.amplitude);
-        ramp(v, 0.0, span);
-        const double peak = strain();
-        phase_steps_.push_back(start_step_ + steps_since_start());  // unloading starts
-        ramp(0.0, -v, span);
-        set_top_velocity(-v);
-        first = true;
-        while (strain() > peak - ur.amplitude + span) advance(p_.servo.update_steps, std::exchange(first, false));
-        ramp(-v, 0.0, span);
-        phase_steps_.push_back(start_step_ + steps_since_start());  // reloading starts
-        ramp(0.0, v, span);
-        set_top_velocity(v);
-        first = true;
-        while (strain() < peak) advance(p_.servo.update_steps, std::exchange(first, false));
-        phase_steps_.push_back(start_step_ + steps_since_start());  // back on the loading path
-        cycled = true;
-        continue;
+        const double slow_down_at = ur.at_strain - span;
+        if (strain() + p_.servo.update_steps * strain_per_step >= slow_down_at) {
+          // Unload by `amplitude` (ramps included), then reload to the reversal strain.
+          const int k = static_cast<int>(next_cycle);
+          run_to(slow_down_at, 1.0);
+          ramp(v, 0.0, span);
+          const double peak = strain();
+          mark(LoadPhase::Unloading, k);
+          ramp(0.0, -v, span);
+          set_top_velocity(-v);
+          run_to(peak - ur.amplitude + span, -1.0);
+          ramp(-v, 0.0, span);
+          mark(LoadPhase::Reloading, k);
+          ramp(0.0, v, span);
+          set_top_velocity(v);
+          run_to(peak, 1.0);
+          mark(LoadPhase::Loading, k + 1);
+          ++next_cycle;
+          first = true;
+          continue;
+        }
       }
       advance(p_.servo.update_steps, std::exchange(first, false));
       progress("shear", strain(), std::min(1.0, strain() / final_strain));
@@ -502,7 +528,7 @@ private:
   long long steps_ = 0, start_step_ = 0;
   double z0_ = 0, h0_ = 0, a0_ = 0;
   int sample_steps_ = 1;
-  std::vector<long long> phase_steps_;
+  std::vector<PhaseMark> phase_marks_;
 };
 
 // Reads the time-averaged compression samples the deck's fix ave/time wrote.
@@ -512,17 +538,18 @@ struct ShearSamples {
 };
 
 ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, double z0, double h0, double a0,
-                                double stress0, double lateral0, const std::vector<long long>& phase_steps) {
+                                double stress0, double lateral0, const std::vector<PhaseMark>& marks) {
   std::ifstream in(file);
   if (!in) throw RunFailure{"the deck wrote no compression samples (" + file.string() + ")"};
   ShearSamples samples;
   StressStrainCurve& c = samples.curve;
   double ke_sum = 0, mismatch = 0, force_sum = 0;
-  auto push = [&](double eps, double sa, double sl, double ev, double phi, int phase) {
+  auto push = [&](double eps, double sa, double sl, double ev, double phi, const PhaseMark& m) {
     c.axial_strain.push_back(eps), c.axial_stress_Pa.push_back(sa), c.lateral_stress_Pa.push_back(sl);
-    c.volumetric_strain.push_back(ev), c.packing_fraction.push_back(phi), c.phase.push_back(phase);
+    c.volumetric_strain.push_back(ev), c.packing_fraction.push_back(phi), c.phase.push_back(m.phase);
+    c.cycle.push_back(m.cycle);
   };
-  push(0.0, stress0, lateral0, 0.0, cell.solid_volume_m3 / (a0 * h0), static_cast<int>(LoadPhase::Loading));
+  push(0.0, stress0, lateral0, 0.0, cell.solid_volume_m3 / (a0 * h0), marks.front());
   const int n = cell.plates;
   std::string line;
   std::vector<double> r(n);
@@ -553,14 +580,13 @@ ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, do
     const auto sides = polygon_sides(r);
     double section = 0, lateral_area = 0;
     for (int i = 0; i < n; ++i) section += 0.5 * r[i] * sides[i], lateral_area += sides[i] * height;
-    int phase = static_cast<int>(LoadPhase::Loading);
-    if (phase_steps.size() >= 4) {
-      if (step > phase_steps[1] && step <= phase_steps[2]) phase = static_cast<int>(LoadPhase::Unloading);
-      else if (step > phase_steps[2] && step <= phase_steps[3]) phase = static_cast<int>(LoadPhase::Reloading);
-    }
+    // The branch of a sample is the last one that started before the end of its interval.
+    const PhaseMark* m = &marks.front();
+    for (const auto& mk : marks)
+      if (step > mk.step) m = &mk;
     const double volume = section * height;
     push((z0 - ztop) / h0, 0.5 * (ftop - fbottom) / a0, lateral_force / lateral_area, 1.0 - volume / (a0 * h0),
-         cell.solid_volume_m3 / volume, phase);
+         cell.solid_volume_m3 / volume, *m);
   }
   if (c.size() < 3) throw RunFailure{"too few compression samples in " + file.string()};
   // Quasi-static compression: both platens carry the same force (to the stress waves).
@@ -630,20 +656,19 @@ TriaxialResult run_in_process(const Particle& particle, const TriaxialProtocol& 
       const double stress0 = result.axial_stress_consolidated_Pa;
       ShearSamples samples = read_shear_samples(run_dir / "shear_samples.txt", cell, test.z0(), test.h0(),
                                                 test.a0(), stress0, result.confining_pressure_measured_Pa,
-                                                test.phase_steps());
+                                                test.phase_marks());
       result.curve = std::move(samples.curve);
       result.mean_shear_kinetic_energy_J = samples.mean_kinetic_energy_J;
       break;
     }
-    result.moduli = analyse_moduli(result.curve, protocol.analysis);
-    result.figures = curve_figures(result.curve, protocol.loading.confining_pressure_Pa);
-    result.youngs_modulus_Pa = modulus_of(result.moduli, protocol.analysis.estimator, protocol.analysis);
-    result.secant_0_25_Pa = secant_modulus(result.curve, 0.0025);
-    result.secant_0_5_Pa = secant_modulus(result.curve, 0.005);
-    if (std::isfinite(result.youngs_modulus_Pa)) {
-      result.status = "ok";
-    } else {
-      result.message = "the " + result.estimator + " modulus could not be computed from the curve";
+    {
+      result.moduli = analyse_moduli(result.curve, protocol.analysis);
+      result.figures = curve_figures(result.curve, protocol.loading.confining_pressure_Pa);
+      result.youngs_modulus_Pa = modulus_of(result.moduli, protocol.analysis.estimator, protocol.analysis);
+      result.secant_0_25_Pa = secant_modulus(result.curve, 0.0025);
+      result.secant_0_5_Pa = secant_modulus(result.curve, 0.005);
+      if (std::isfinite(result.youngs_modulus_Pa)) result.status = "ok";
+      else result.message = "the " + result.estimator + " modulus could not be computed from the curve";
     }
   } catch (const RunFailure& f) {
     result.status = "failed";

@@ -25,8 +25,13 @@ struct StressStrainCurve {
   std::vector<double> volumetric_strain;   ///< 1 - V / V0 (compaction positive)
   std::vector<double> packing_fraction;
   std::vector<int> phase;                  ///< LoadPhase as int
+  /// Unload-reload cycle of each sample: k (0-based) on the unloading and reloading branches
+  /// of cycle k, and on the loading path the number of cycles completed before it (0 up to
+  /// the first reversal, 1 between the first and the second cycle, ...), so (phase, cycle)
+  /// names every branch. May be empty (the analysis infers it from `phase`).
+  std::vector<int> cycle;
   [[nodiscard]] std::size_t size() const { return axial_strain.size(); }
-  /// Throws std::invalid_argument unless all columns have the same length.
+  /// Throws std::invalid_argument unless all columns have the same length (`cycle` may be empty).
   void check() const;
 };
 
@@ -55,6 +60,26 @@ struct SecantModulus {
   double modulus_Pa = 0.0;
 };
 
+/// The moduli of one unload-reload cycle. The reversal is the last loading sample before the
+/// unloading branch, the turning point the unloading sample of smallest strain.
+struct CycleModulus {
+  static constexpr double kCycleNone = std::numeric_limits<double>::quiet_NaN();
+  int cycle = 0;                         ///< 0-based, in time order
+  double reversal_strain = kCycleNone;
+  double reversal_stress_Pa = kCycleNone;
+  double turning_strain = kCycleNone;
+  double turning_stress_Pa = kCycleNone;
+  double unloading_Pa = kCycleNone;  ///< least-squares slope of the unloading branch (>= 3 samples)
+  double reloading_Pa = kCycleNone;  ///< least-squares slope of the reloading branch (>= 3 samples)
+  double secant_Pa = kCycleNone;     ///< (reversal stress - turning stress) / (reversal strain - turning strain)
+  int unloading_points = 0;
+  int reloading_points = 0;
+};
+
+/// The cycle column of a curve: `curve.cycle` if it is filled, else inferred from the phases
+/// (a new cycle starts at every entry into an unloading branch).
+[[nodiscard]] std::vector<int> cycle_indices(const StressStrainCurve& curve);
+
 /// Every modulus estimator on one curve. Values are NaN where the curve cannot give them
 /// (e.g. no unload-reload cycle, too few points).
 struct Moduli {
@@ -64,8 +89,9 @@ struct Moduli {
   std::vector<SecantModulus> secants;
   double hyperbolic_Pa = kNone;      ///< initial tangent of the Duncan-Chang fit
   double hyperbolic_rms_Pa = kNone;
-  double unload_reload_Pa = kNone;   ///< least-squares slope of the unloading branch
-  double reload_Pa = kNone;          ///< least-squares slope of the reloading branch
+  double unload_reload_Pa = kNone;   ///< least-squares slope of the first cycle's unloading branch
+  double reload_Pa = kNone;          ///< least-squares slope of the first cycle's reloading branch
+  std::vector<CycleModulus> cycles;  ///< every unload-reload cycle, in time order
   int window_points = 0;
   int small_window_points = 0;
 };

@@ -112,12 +112,25 @@ struct ConsolidationSettings {
   double max_time_s = 0.2;   ///< simulated time allowed before the consolidation is reported unreachable
 };
 
-/// A small unloading-reloading cycle during compression: at `at_strain` the platen reverses
-/// by `amplitude` and comes back (elastic modulus of the contact network).
+/// One unloading-reloading cycle: at axial strain `at_strain` (on the loading path) the platen
+/// reverses, unloads by `amplitude` of strain and reloads back to `at_strain`, where loading
+/// goes on.
+struct UnloadReloadCycle {
+  double at_strain = 0.003;
+  double amplitude = 0.0005;
+};
+
+/// Unloading-reloading cycles during compression (the elastic modulus of the contact
+/// network). `enabled` switches them on; the cycles are `cycles` (in increasing at_strain)
+/// or, when that list is empty, the single cycle `at_strain` / `amplitude` (the original
+/// one-cycle keys, still read and written).
 struct UnloadReloadSettings {
   bool enabled = false;
   double at_strain = 0.003;
   double amplitude = 0.0005;
+  std::vector<UnloadReloadCycle> cycles;
+  /// The cycles the test performs, in order: none unless enabled.
+  [[nodiscard]] std::vector<UnloadReloadCycle> schedule() const;
 };
 
 /// Strain-controlled axial compression under constant lateral stress.
@@ -135,7 +148,7 @@ enum class ModulusEstimator {
   InitialSlope,  ///< least-squares slope of axial stress over [0, window]
   Secant,        ///< (sigma(window) - sigma(0)) / window
   Hyperbolic,    ///< initial tangent 1/a of q = eps / (a + b eps) fitted over [0, hyperbolic_max_strain]
-  UnloadReload,  ///< slope of the reloading branch of the unload-reload cycle
+  UnloadReload,  ///< least-squares slope of the first cycle's unloading branch
 };
 
 [[nodiscard]] std::string to_string(ModulusEstimator e);

@@ -141,7 +141,7 @@ struct ModulusEstimate {
                                                const ReplicateOptions& options);
 
 /// Writes the curve as CSV: axial_strain, axial_stress_Pa, lateral_stress_Pa,
-/// volumetric_strain, packing_fraction, phase.
+/// volumetric_strain, packing_fraction, phase, cycle.
 void write_curve_csv(const StressStrainCurve& curve, const std::filesystem::path& path);
 
 }  // namespace granevo::dem
