@@ -189,7 +189,7 @@ int run_triaxial_command(const TriaxialArgs& a) {
   }
   io::write_json(out / "result.json", result);
 
-  if (!a.no_plot) {
+  if (!a.no_plot && !protocol.loading.packing_only()) {
     const fs::path script = plot_script();
     if (script.empty()) {
       std::cerr << "granevo: warning: plot script not found (set GRANEVO_PLOT_SCRIPT); no PNG written\n";
@@ -217,8 +217,11 @@ int run_triaxial_command(const TriaxialArgs& a) {
     show("youngs_modulus_Pa", "youngs_modulus:      ", 1e-6, " MPa");
     show("youngs_modulus_stderr_Pa", "standard error:      ", 1e-6, " MPa");
     show("confining_pressure_measured_Pa", "confining pressure:  ", 1e-3, " kPa (measured)");
+    show("packing_fraction", "packing fraction:    ", 1, "");
     show("core_seconds", "core seconds:        ", 1, " s");
-    std::cout << "outputs in " << out.string() << " (result.json, stress_strain.csv, deck, log, packing.vtk, stress_strain.png)\n";
+    std::cout << "outputs in " << out.string()
+              << (protocol.loading.packing_only() ? " (result.json, deck, log, packing.vtk)\n"
+                                                  : " (result.json, stress_strain.csv, deck, log, packing.vtk, stress_strain.png)\n");
   }
   return ok ? 0 : 1;
 }

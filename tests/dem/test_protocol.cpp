@@ -129,3 +129,12 @@ TEST_CASE("unload-reload cycles: the single-cycle keys, a list of cycles, and th
   CHECK(error_of(est) == "no error");
 }
 
+TEST_CASE("loading.stop_after: shear (default) or packing", "[unit]") {
+  CHECK(TriaxialProtocol{}.loading.stop_after == "shear");
+  CHECK_FALSE(TriaxialProtocol{}.loading.packing_only());
+  const TriaxialProtocol p = TriaxialProtocol::from_json({{"loading", {{"stop_after", "packing"}}}});
+  CHECK(p.loading.packing_only());
+  CHECK(TriaxialProtocol::from_json(p.to_json()).loading.packing_only());
+  CHECK(error_of({{"loading", {{"stop_after", "consolidation"}}}}) ==
+        "protocol.loading.stop_after: must be one of shear, packing, got 'consolidation'");
+}

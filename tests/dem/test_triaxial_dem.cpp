@@ -286,6 +286,36 @@ TEST_CASE("granevo triaxial writes its outputs and exits non-zero for a broken t
   CHECK(bj.at("message").get<std::string>().find("Unknown command: bogus_command") != std::string::npos);
 }
 
+TEST_CASE("a packing-only run returns the consolidated state of the full test, and costs only the packing", "[dem]") {
+  // loading.stop_after = "packing": the same packing as the full test with the same seed (the
+  // trajectories are identical up to the compression), no curve, no shear stage.
+  TriaxialProtocol full = quick_protocol(100, 0.001);
+  TriaxialProtocol packing = full;
+  packing.loading.stop_after = "packing";
+  RunOptions o;
+  o.run_dir = dem_run_dir("packing_only");
+  const TriaxialResult r = run_triaxial(Particle::from_shape("rod2"), packing, 4, o);
+  o.run_dir = dem_run_dir("packing_only_full");
+  const TriaxialResult f = run_triaxial(Particle::from_shape("rod2"), full, 4, o);
+  INFO(r.message << " / " << f.message);
+  REQUIRE(r.ok());
+  REQUIRE(f.ok());
+  CHECK(r.curve.size() == 0);
+  CHECK(std::isnan(r.youngs_modulus_Pa));
+  CHECK(r.packing_fraction == f.packing_fraction);
+  CHECK(r.confining_pressure_measured_Pa == f.confining_pressure_measured_Pa);
+  CHECK(r.packing_fraction > 0.4);
+  CHECK(r.packing_fraction < 0.75);
+  CHECK(std::abs(r.confining_pressure_measured_Pa / 85e3 - 1) < 0.02);
+  long long shear_steps = 0;
+  for (const auto& s : f.stages)
+    if (s.name == "shear") shear_steps = s.steps;
+  CHECK(shear_steps > 0);
+  for (const auto& s : r.stages) CHECK(s.name != "shear");
+  CHECK(r.steps == f.steps - shear_steps);
+  CHECK(std::filesystem::exists(o.run_dir / "packing.vtk"));
+}
+
 TEST_CASE("several unload-reload cycles in one test: every sample tagged, a modulus per cycle", "[dem]") {
   TriaxialProtocol p = quick_protocol(100, 0.005);
   p.loading.unload_reload.cycles = {{0.002, 0.0003}, {0.004, 0.0004}};

@@ -223,6 +223,8 @@ void TriaxialProtocol::validate(const std::string& where) const {
                 c.at_strain);
     }
   }
+  if (loading.stop_after != "shear" && loading.stop_after != "packing")
+    throw InputError(p + "loading.stop_after", "must be one of shear, packing", "'" + loading.stop_after + "'");
 
   positive(analysis.small_strain_window, p + "analysis.small_strain_window");
   require(analysis.small_strain_window <= loading.final_strain, p + "analysis.small_strain_window",
@@ -319,7 +321,8 @@ json TriaxialProtocol::to_json() const {
          {{"enabled", loading.unload_reload.enabled},
           {"at_strain", loading.unload_reload.at_strain},
           {"amplitude", loading.unload_reload.amplitude},
-          {"cycles", cycles}}}}},
+          {"cycles", cycles}}},
+        {"stop_after", loading.stop_after}}},
       {"analysis",
        {{"estimator", to_string(analysis.estimator)},
         {"small_strain_window", analysis.small_strain_window},
@@ -428,6 +431,7 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
         if (!enabled_given && !ur.cycles.empty()) ur.enabled = true;
       }
     });
+    s.read("stop_after", p.loading.stop_after);
   });
   r.object("analysis", [&](detail::ObjectReader& s) {
     std::string estimator = to_string(p.analysis.estimator);

@@ -115,6 +115,10 @@ public:
     }
     e_.command("echo none");
     grow();
+    // The spheres of a clump touch but do not overlap: the clumps' solid volume is the sum of
+    // the sphere volumes (exact for the size classes LIGGGHTS actually drew).
+    solid_volume_ = 0.0;
+    for (double r : e_.atom_radii()) solid_volume_ += 4.0 / 3.0 * M_PI * r * r * r;
     consolidate();
     check_overlaps();
     e_.command("echo log");
@@ -129,8 +133,18 @@ public:
     stage("finish");
   }
 
+  // loading.stop_after = "packing": the consolidated packing is the result (no shear and
+  // finish stages; the deck's finish hook does not run).
+  void finish_packing() {
+    e_.command("echo log");
+    StageClock clock(result_.stages, "output", steps_);
+    e_.command("write_dump all custom/vtk " + result_.run_dir + "/packing.vtk id" +
+               (particle_.is_sphere() ? "" : " id_multisphere") + " type x y z vx vy vz radius");
+  }
+
   const std::vector<PhaseMark>& phase_marks() const { return phase_marks_; }
   double z0() const { return z0_; }
+  double solid_volume_m3() const { return solid_volume_; }
   double h0() const { return h0_; }
   double a0() const { return a0_; }
   int sample_steps() const { return sample_steps_; }
@@ -387,7 +401,7 @@ private:
           std::max(result_.consolidation_stress_error, std::abs(force_[i] / (p0_ * area_[i]) - 1.0));
     result_.rms_speed_m_per_s = speed;
     result_.kinetic_energy_J = *e_.compute_scalar("ke");
-    result_.packing_fraction = cell_.solid_volume_m3 / (section_ * height_);
+    result_.packing_fraction = solid_volume_ / (section_ * height_);
     result_.sample_height_m = height_;
     result_.sample_diameter_m = 2.0 * mean_apothem();
   }
@@ -527,6 +541,7 @@ private:
   double servo_gain_scale_ = 1.0;
   long long steps_ = 0, start_step_ = 0;
   double z0_ = 0, h0_ = 0, a0_ = 0;
+  double solid_volume_ = 0;  // of all clumps, from the grown radii
   int sample_steps_ = 1;
   std::vector<PhaseMark> phase_marks_;
 };
@@ -537,8 +552,8 @@ struct ShearSamples {
   double mean_kinetic_energy_J = 0.0;
 };
 
-ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, double z0, double h0, double a0,
-                                double stress0, double lateral0, const std::vector<PhaseMark>& marks) {
+ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, double solid_volume, double z0, double h0,
+                                double a0, double stress0, double lateral0, const std::vector<PhaseMark>& marks) {
   std::ifstream in(file);
   if (!in) throw RunFailure{"the deck wrote no compression samples (" + file.string() + ")"};
   ShearSamples samples;
@@ -549,7 +564,7 @@ ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, do
     c.volumetric_strain.push_back(ev), c.packing_fraction.push_back(phi), c.phase.push_back(m.phase);
     c.cycle.push_back(m.cycle);
   };
-  push(0.0, stress0, lateral0, 0.0, cell.solid_volume_m3 / (a0 * h0), marks.front());
+  push(0.0, stress0, lateral0, 0.0, solid_volume / (a0 * h0), marks.front());
   const int n = cell.plates;
   std::string line;
   std::vector<double> r(n);
@@ -586,7 +601,7 @@ ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, do
       if (step > mk.step) m = &mk;
     const double volume = section * height;
     push((z0 - ztop) / h0, 0.5 * (ftop - fbottom) / a0, lateral_force / lateral_area, 1.0 - volume / (a0 * h0),
-         cell.solid_volume_m3 / volume, *m);
+         solid_volume / volume, *m);
   }
   if (c.size() < 3) throw RunFailure{"too few compression samples in " + file.string()};
   // Quasi-static compression: both platens carry the same force (to the stress waves).
@@ -650,18 +665,29 @@ TriaxialResult run_in_process(const Particle& particle, const TriaxialProtocol& 
         }
         continue;
       }
+      if (protocol.loading.packing_only()) {
+        test.finish_packing();
+        result.steps += test.steps();
+        break;
+      }
       test.compress();
       result.steps += test.steps();
       engine.reset();
       const double stress0 = result.axial_stress_consolidated_Pa;
-      ShearSamples samples = read_shear_samples(run_dir / "shear_samples.txt", cell, test.z0(), test.h0(),
+      ShearSamples samples = read_shear_samples(run_dir / "shear_samples.txt", cell, test.solid_volume_m3(), test.z0(), test.h0(),
                                                 test.a0(), stress0, result.confining_pressure_measured_Pa,
                                                 test.phase_marks());
       result.curve = std::move(samples.curve);
       result.mean_shear_kinetic_energy_J = samples.mean_kinetic_energy_J;
       break;
     }
-    {
+    if (protocol.loading.packing_only()) {
+      // No curve: every curve figure is undefined (null in result.json).
+      constexpr double none = std::numeric_limits<double>::quiet_NaN();
+      result.figures = {none, none, none, none, none, none, none};
+      result.status = "ok";
+      result.message = "packing only (loading.stop_after = packing): no compression";
+    } else {
       result.moduli = analyse_moduli(result.curve, protocol.analysis);
       result.figures = curve_figures(result.curve, protocol.loading.confining_pressure_Pa);
       result.youngs_modulus_Pa = modulus_of(result.moduli, protocol.analysis.estimator, protocol.analysis);

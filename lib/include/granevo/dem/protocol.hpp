@@ -141,6 +141,11 @@ struct LoadingSettings {
   double ramp_strain = 2.5e-4;    ///< the platen speed ramps up linearly over this much strain
   double sample_strain = 2.5e-5;  ///< stress-strain sample spacing (each sample is a time average)
   UnloadReloadSettings unload_reload;
+  /// "shear" (the whole test) or "packing": stop after consolidation and the packing checks,
+  /// returning the consolidated state (packing fraction, confining stress, ...) with status
+  /// ok and no curve; costs only insert + grow + consolidate.
+  std::string stop_after = "shear";
+  [[nodiscard]] bool packing_only() const { return stop_after == "packing"; }
 };
 
 enum class ModulusEstimator {
