@@ -30,6 +30,7 @@ struct TriaxialArgs {
   double confining_pressure = 0.0;
   double timeout = 0.0;
   bool in_process = false;
+  bool fresh_worker = false;
   bool json = false;
   bool no_plot = false;
   bool independent_seeds = false;
@@ -149,6 +150,7 @@ int run_triaxial_command(const TriaxialArgs& a) {
   ProgressLine progress(a.json);
   dem::RunOptions run;
   run.isolated = !a.in_process;
+  run.reuse_worker = !a.fresh_worker;
   run.timeout_s = a.timeout;
   const auto seeds = dem::replicate_seeds(a.seed, a.seeds);
   json result;
@@ -248,6 +250,8 @@ void add_triaxial_command(CLI::App& app) {
   cmd->add_option("--out", a->out, "Output folder (default triaxial_out)");
   cmd->add_option("--timeout", a->timeout, "Wall-clock limit per packing in s (default none)");
   cmd->add_flag("--in-process", a->in_process, "Run LIGGGHTS in this process (a deck error then ends granevo)");
+  cmd->add_flag("--fresh-worker", a->fresh_worker,
+                "Start one worker process per packing instead of reusing one for all (--seeds)");
   cmd->add_flag("--json", a->json, "Print result.json instead of a summary (no progress display)");
   cmd->add_flag("--no-plot", a->no_plot, "Do not write stress_strain.png");
   cmd->callback([a] {

@@ -354,3 +354,71 @@ TEST_CASE("several unload-reload cycles in one test: every sample tagged, a modu
   const std::string csv = io::read_text(o.run_dir / "stress_strain.csv");
   CHECK(csv.rfind("axial_strain,axial_stress_Pa,lateral_stress_Pa,volumetric_strain,packing_fraction,phase,cycle\n", 0) == 0);
 }
+
+TEST_CASE("runs in one long-lived worker give the same curves bit for bit as one fresh worker per run", "[dem]") {
+  // Different shapes, pressures and seeds, a run that fails inside LIGGGHTS without ending the
+  // worker (unreachable consolidation), one whose deck error ends it, and a timeout.
+  struct Job {
+    std::string name, shape;
+    int clumps;
+    double pressure_Pa;
+    std::uint64_t seed;
+    std::string breaks;  // "", "consolidation", "deck", "timeout"
+  };
+  const std::vector<Job> jobs{{"tri85", "tri", 100, 85e3, 1, ""},
+                              {"rod2_40", "rod2", 100, 40e3, 2, ""},
+                              {"unconsolidated", "tri", 100, 85e3, 3, "consolidation"},
+                              {"rod3_170", "rod3", 130, 170e3, 4, ""},
+                              {"deck_error", "tri", 100, 85e3, 5, "deck"},
+                              {"sphere", "sphere", 150, 85e3, 6, ""},
+                              {"timeout", "tri", 100, 85e3, 7, "timeout"},
+                              {"tri85_again", "tri", 100, 85e3, 1, ""}};
+  const auto run = [&](const Job& j, bool reuse) {
+    TriaxialProtocol p = quick_protocol(j.clumps, 0.0008);
+    p.loading.confining_pressure_Pa = j.pressure_Pa;
+    if (j.shape == "sphere") p.walls.lateral_plates = 8;
+    if (j.breaks == "consolidation") p.consolidation.max_time_s = 0.003;
+    if (j.breaks == "deck") p.deck.fragments.push_back({"before_shear", "fix oops all nonexistent_style 3"});
+    RunOptions o;
+    o.run_dir = dem_run_dir("reuse_" + std::string(reuse ? "one_" : "fresh_") + j.name);
+    o.reuse_worker = reuse;
+    if (j.breaks == "timeout") o.timeout_s = 0.3;
+    return run_triaxial(Particle::from_shape(j.shape), p, j.seed, o);
+  };
+  std::vector<TriaxialResult> reused, fresh;
+  for (const auto& j : jobs) reused.push_back(run(j, true));
+  for (const auto& j : jobs) fresh.push_back(run(j, false));
+  for (std::size_t i = 0; i < jobs.size(); ++i) {
+    const TriaxialResult &a = reused[i], &b = fresh[i];
+    INFO(jobs[i].name << ": reused " << a.status << " (" << a.message << "), fresh " << b.status << " (" << b.message << ")");
+    CHECK(a.status == b.status);
+    CHECK(a.ok() == jobs[i].breaks.empty());
+    CHECK_FALSE(b.worker_reused);
+    if (!a.ok()) {
+      CHECK(a.message.substr(0, 40) == b.message.substr(0, 40));
+      continue;
+    }
+    CHECK(a.curve.axial_strain == b.curve.axial_strain);
+    CHECK(a.curve.axial_stress_Pa == b.curve.axial_stress_Pa);
+    CHECK(a.curve.lateral_stress_Pa == b.curve.lateral_stress_Pa);
+    CHECK(a.curve.volumetric_strain == b.curve.volumetric_strain);
+    CHECK(a.packing_fraction == b.packing_fraction);
+    CHECK(a.youngs_modulus_Pa == b.youngs_modulus_Pa);
+    CHECK(a.steps == b.steps);
+  }
+  // The same job at the start and at the end of the sequence: the same curve.
+  CHECK(reused.back().curve.axial_stress_Pa == reused.front().curve.axial_stress_Pa);
+  // One worker ran the first four jobs (a LIGGGHTS-side failure keeps it); the deck error
+  // ended it, the timeout killed its successor, and each time the next job got a new one.
+  CHECK(reused[0].worker_run == 1);
+  CHECK(reused[1].worker_run == 2);
+  CHECK(reused[3].worker_run == 4);
+  CHECK(reused[3].worker_reused);
+  CHECK(reused[4].message.find("nonexistent_style") != std::string::npos);
+  CHECK(reused[5].worker_run == 1);
+  CHECK(reused[6].message.find("timed out") != std::string::npos);
+  CHECK(reused[7].worker_run == 1);
+  CHECK(reused[0].worker_start_core_seconds > 0.0);
+  CHECK(reused[1].worker_start_core_seconds == 0.0);
+  CHECK(reused[2].message.find("consolidation") != std::string::npos);
+}

@@ -109,6 +109,8 @@ private:
 
 std::unique_ptr<Engine> open_liggghts(const EngineOptions& options) { return std::make_unique<LiggghtsEngine>(options); }
 
+void initialize_engine_runtime() { ensure_mpi(); }
+
 std::string engine_error_from_log(const std::filesystem::path& log_path) {
   std::ifstream in(log_path);
   std::string line, next;

@@ -141,6 +141,9 @@ json TriaxialResult::to_json(bool with_curve) const {
       {"stages", stage_list},
       {"core_seconds", core_seconds},
       {"wall_seconds", wall_seconds},
+      {"worker_start_core_seconds", worker_start_core_seconds},
+      {"worker_reused", worker_reused},
+      {"worker_run", worker_run},
       {"run_wall_seconds", run_wall_seconds},
       {"run_core_seconds", run_core_seconds},
       {"steps", steps},
@@ -205,6 +208,9 @@ TriaxialResult TriaxialResult::from_json(const json& j) {
       r.stages.push_back({s.value("name", ""), number(s, "core_seconds"), number(s, "wall_seconds"), s.value("steps", 0LL)});
   r.core_seconds = number(j, "core_seconds");
   r.wall_seconds = number(j, "wall_seconds");
+  r.worker_start_core_seconds = j.value("worker_start_core_seconds", 0.0);
+  r.worker_reused = j.value("worker_reused", false);
+  r.worker_run = j.value("worker_run", 0);
   r.run_wall_seconds = number(j, "run_wall_seconds");
   r.run_core_seconds = number(j, "run_core_seconds");
   r.steps = j.value("steps", 0LL);

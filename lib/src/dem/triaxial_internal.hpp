@@ -28,4 +28,11 @@ nlohmann::json job_to_json(const Particle& particle, const TriaxialProtocol& pro
 /// progress lines go to file descriptor `progress_fd` (-1: none). Returns the exit code.
 int worker_main(const std::filesystem::path& job_file, int progress_fd);
 
+/// The long-lived worker: reads jobs (one JSON line each) from the socket `fd` and runs them
+/// one after the other, each in a fresh LIGGGHTS instance; writes progress ("P\t..."), and
+/// "D\t<process CPU s>\t<resident bytes>\t<CPU s before the job>" when a job's
+/// RUN_DIR/result.json is written, or "E\t<message>" if it threw. Returns 0 when the caller
+/// closes the socket.
+int worker_serve(int fd);
+
 }  // namespace granevo::dem::detail

@@ -42,6 +42,10 @@ struct EngineOptions {
 /// Opens a LIGGGHTS instance.
 [[nodiscard]] std::unique_ptr<Engine> open_liggghts(const EngineOptions& options);
 
+/// Initialises what LIGGGHTS needs in this process (MPI, as a singleton if nobody did) ahead
+/// of the first open_liggghts; a no-op after that.
+void initialize_engine_runtime();
+
 /// The first "ERROR..." line LIGGGHTS wrote to a log (with the line after it when LIGGGHTS
 /// continues the message there), or "" if none.
 [[nodiscard]] std::string engine_error_from_log(const std::filesystem::path& log_path);

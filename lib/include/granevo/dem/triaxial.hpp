@@ -63,8 +63,15 @@ struct TriaxialResult {
   double timestep_s = 0.0;
 
   std::vector<StageCost> stages;
+  /// CPU time of the evaluation. Isolated: the worker's CPU for this job, its process start,
+  /// library load and MPI start-up included when this job started the worker.
   double core_seconds = 0.0;
+  /// Wall time of the evaluation as the caller sees it (isolated: worker start, job and
+  /// result transfer included).
   double wall_seconds = 0.0;
+  double worker_start_core_seconds = 0.0;  ///< the part of core_seconds that started the worker (0 when reused)
+  bool worker_reused = false;              ///< isolated: ran in a worker that had run jobs before
+  int worker_run = 0;                      ///< isolated: this job's number in its worker (1 = it started it)
   double run_wall_seconds = 0.0;   ///< wall time inside LIGGGHTS' run commands (set-ups included)
   double run_core_seconds = 0.0;   ///< CPU time inside them: core_seconds - this is granevo's own work
   long long steps = 0;
@@ -92,6 +99,12 @@ struct RunOptions {
   /// The worker executable; empty: $GRANEVO_DEM_WORKER, next to the running program, the
   /// install location, or the build tree.
   std::filesystem::path worker;
+  /// Isolated only. true: run in the calling thread's long-lived worker (started on first
+  /// use, replaced when it dies or times out, recycled after worker_max_runs jobs or above
+  /// worker_max_resident_bytes); false: start one worker process per evaluation.
+  bool reuse_worker = true;
+  int worker_max_runs = 50;
+  double worker_max_resident_bytes = 1e9;
 };
 
 /// Runs one triaxial test (packing seed `seed`). Invalid input that can be seen before
