@@ -32,7 +32,7 @@ TEST_CASE("default protocol is the paper's and validates", "[unit]") {
   CHECK(p.analysis.window_strain == 0.0025);
   // sqrt(m / k_n) = 8.45 us for a 2.5 mm sphere of density 1200.
   CHECK(std::sqrt(p.sphere_mass_kg() / p.normal_stiffness_N_per_m()) == Approx(8.45e-6).epsilon(1e-3));
-  // I = rate d sqrt(rho / p) = 1 x 5e-3 x sqrt(1200 / 85e3).
+  // I = rate d sqrt(rho / p) = 1 x 5e-3 x sqrt(1200 / 85e3) (at the reference height).
   CHECK(p.inertial_number() == Approx(5e-3 * std::sqrt(1200.0 / 85e3)));
 }
 
@@ -137,4 +137,22 @@ TEST_CASE("loading.stop_after: shear (default) or packing", "[unit]") {
   CHECK(TriaxialProtocol::from_json(p.to_json()).loading.packing_only());
   CHECK(error_of({{"loading", {{"stop_after", "consolidation"}}}}) ==
         "protocol.loading.stop_after: must be one of shear, packing, got 'consolidation'");
+}
+
+TEST_CASE("rate rule: one platen speed for every sample, or the sample's own strain rate", "[unit]") {
+  TriaxialProtocol p;
+  CHECK(p.loading.rate_rule == RateRule::PlatenSpeed);
+  // The default: 1 /s at the 0.08 m reference height, whatever the sample's height.
+  CHECK(p.platen_speed_m_per_s(0.05) == Approx(0.08));
+  CHECK(p.platen_speed_m_per_s(0.2) == Approx(0.08));
+  // I = (v / H0) d sqrt(rho / p): a taller sample is strained more slowly.
+  CHECK(p.inertial_number(0.16) == Approx(0.5 * p.inertial_number(0.08)));
+  CHECK(p.inertial_number() == Approx(5e-3 * std::sqrt(1200.0 / 85e3)));
+  const TriaxialProtocol old = TriaxialProtocol::from_json({{"loading", {{"rate_rule", "strain-rate"}}}});
+  CHECK(old.platen_speed_m_per_s(0.2) == Approx(0.2));
+  CHECK(TriaxialProtocol::from_json(old.to_json()).loading.rate_rule == RateRule::StrainRate);
+  CHECK(error_of({{"loading", {{"rate_rule", "inertial"}}}}) ==
+        "protocol.loading.rate_rule: must be one of platen-speed, strain-rate, got 'inertial'");
+  CHECK(error_of({{"loading", {{"fast_rate_factor", 0.5}}}}) == "protocol.loading.fast_rate_factor: must be in [1, 100], got 0.5");
+  CHECK(error_of({{"numerics", {{"neighbor_max_per_atom", 5}}}}).find("protocol.numerics.neighbor_max_per_atom: must be in") == 0);
 }

@@ -255,6 +255,7 @@ TemplateContext triaxial_context(const DeckInputs& in) {
   t.set("run_dir", in.run_dir);
   t.set("box_half_width_m", c.box_half_width_m).set("box_zlo_m", c.box_zlo_m).set("box_zhi_m", c.box_zhi_m);
   t.set("skin_m", p.numerics.neighbor_skin_fraction * R).set("timestep_s", dt);
+  t.set("neighbor_one", p.numerics.neighbor_max_per_atom).set("neighbor_page", 10 * p.numerics.neighbor_max_per_atom);
 
   // Contact law.
   std::string model = "model " + p.contact.normal_model + " tangential " + p.contact.tangential_model;
@@ -342,8 +343,9 @@ TemplateContext triaxial_context(const DeckInputs& in) {
   t.set("packing_damping_Ns_per_m",
         p.packing.damping_time_s > 0 ? p.sphere_mass_kg() / p.packing.damping_time_s : 0.0);
 
-  const double sample_dt = p.loading.sample_strain / p.loading.strain_rate_per_s;
-  t.set("sample_steps", std::max(1LL, std::llround(sample_dt / dt)));
+  // The sample interval depends on the sample's height (the rate rule): granevo sets the
+  // variable before the shear stage.
+  t.set("sample_steps", "${granevo_sample_steps}");
   t.set("shear_file", in.run_dir + "/shear_samples.txt");
   t.set("dump_file", in.run_dir + "/packing.vtk");
   for (const auto& hook : deck_hooks()) t.set("hook_" + hook, hook_text(p, hook));

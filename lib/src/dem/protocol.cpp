@@ -30,6 +30,14 @@ ModulusEstimator parse_modulus_estimator(const std::string& name, const std::str
                    "'" + name + "'");
 }
 
+std::string to_string(RateRule r) { return r == RateRule::PlatenSpeed ? "platen-speed" : "strain-rate"; }
+
+RateRule parse_rate_rule(const std::string& name, const std::string& where) {
+  if (name == "platen-speed") return RateRule::PlatenSpeed;
+  if (name == "strain-rate") return RateRule::StrainRate;
+  throw InputError(where, "must be one of platen-speed, strain-rate", "'" + name + "'");
+}
+
 const std::vector<std::string>& deck_hooks() {
   static const std::vector<std::string> hooks{"setup", "after_packing", "before_shear", "finish"};
   return hooks;
@@ -113,8 +121,14 @@ double TriaxialProtocol::timestep() const {
                              : numerics.timestep_fraction * std::sqrt(sphere_mass_kg() / normal_stiffness_N_per_m());
 }
 
-double TriaxialProtocol::inertial_number() const {
-  return loading.strain_rate_per_s * 2.0 * particles.sphere_radius_m *
+double TriaxialProtocol::platen_speed_m_per_s(double sample_height_m) const {
+  return loading.strain_rate_per_s *
+         (loading.rate_rule == RateRule::PlatenSpeed ? loading.reference_height_m : sample_height_m);
+}
+
+double TriaxialProtocol::inertial_number(double sample_height_m) const {
+  const double h = sample_height_m > 0 ? sample_height_m : loading.reference_height_m;
+  return platen_speed_m_per_s(h) / h * 2.0 * particles.sphere_radius_m *
          std::sqrt(particles.density_kg_per_m3 / loading.confining_pressure_Pa);
 }
 
@@ -193,6 +207,10 @@ void TriaxialProtocol::validate(const std::string& where) const {
 
   positive(loading.confining_pressure_Pa, p + "loading.confining_pressure_Pa");
   positive(loading.strain_rate_per_s, p + "loading.strain_rate_per_s");
+  positive(loading.reference_height_m, p + "loading.reference_height_m");
+  require(std::isfinite(loading.fast_rate_factor) && loading.fast_rate_factor >= 1.0 && loading.fast_rate_factor <= 100.0,
+          p + "loading.fast_rate_factor", "must be in [1, 100]", loading.fast_rate_factor);
+  positive(loading.fast_after_strain, p + "loading.fast_after_strain");
   require(std::isfinite(loading.final_strain) && loading.final_strain > 0.0 && loading.final_strain <= 0.3,
           p + "loading.final_strain", "must be in (0, 0.3]", loading.final_strain);
   non_negative(loading.ramp_strain, p + "loading.ramp_strain");
@@ -248,6 +266,8 @@ void TriaxialProtocol::validate(const std::string& where) const {
   require(std::isfinite(numerics.neighbor_skin_fraction) && numerics.neighbor_skin_fraction >= 0.05 &&
               numerics.neighbor_skin_fraction <= 2.0,
           p + "numerics.neighbor_skin_fraction", "must be in [0.05, 2]", numerics.neighbor_skin_fraction);
+  require(numerics.neighbor_max_per_atom >= 20 && numerics.neighbor_max_per_atom <= 100000,
+          p + "numerics.neighbor_max_per_atom", "must be in [20, 100000]", numerics.neighbor_max_per_atom);
 
   for (std::size_t i = 0; i < deck.fragments.size(); ++i) {
     const auto& hooks = deck_hooks();
@@ -314,6 +334,10 @@ json TriaxialProtocol::to_json() const {
       {"loading",
        {{"confining_pressure_Pa", loading.confining_pressure_Pa},
         {"strain_rate_per_s", loading.strain_rate_per_s},
+        {"rate_rule", to_string(loading.rate_rule)},
+        {"reference_height_m", loading.reference_height_m},
+        {"fast_rate_factor", loading.fast_rate_factor},
+        {"fast_after_strain", loading.fast_after_strain},
         {"final_strain", loading.final_strain},
         {"ramp_strain", loading.ramp_strain},
         {"sample_strain", loading.sample_strain},
@@ -332,7 +356,8 @@ json TriaxialProtocol::to_json() const {
       {"numerics",
        {{"timestep_s", opt(numerics.timestep_s)},
         {"timestep_fraction", numerics.timestep_fraction},
-        {"neighbor_skin_fraction", numerics.neighbor_skin_fraction}}},
+        {"neighbor_skin_fraction", numerics.neighbor_skin_fraction},
+        {"neighbor_max_per_atom", numerics.neighbor_max_per_atom}}},
       {"deck", {{"template_path", deck.template_path}, {"fragments", fragments}}},
   };
 }
@@ -407,6 +432,12 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
   r.object("loading", [&](detail::ObjectReader& s) {
     s.read("confining_pressure_Pa", p.loading.confining_pressure_Pa);
     s.read("strain_rate_per_s", p.loading.strain_rate_per_s);
+    std::string rule = to_string(p.loading.rate_rule);
+    s.read("rate_rule", rule);
+    p.loading.rate_rule = parse_rate_rule(rule, s.path("rate_rule"));
+    s.read("reference_height_m", p.loading.reference_height_m);
+    s.read("fast_rate_factor", p.loading.fast_rate_factor);
+    s.read("fast_after_strain", p.loading.fast_after_strain);
     s.read("final_strain", p.loading.final_strain);
     s.read("ramp_strain", p.loading.ramp_strain);
     s.read("sample_strain", p.loading.sample_strain);
@@ -446,6 +477,7 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
     s.read("timestep_s", p.numerics.timestep_s);
     s.read("timestep_fraction", p.numerics.timestep_fraction);
     s.read("neighbor_skin_fraction", p.numerics.neighbor_skin_fraction);
+    s.read("neighbor_max_per_atom", p.numerics.neighbor_max_per_atom);
   });
   r.object("deck", [&](detail::ObjectReader& s) {
     s.read("template_path", p.deck.template_path);

@@ -135,6 +135,7 @@ json TriaxialResult::to_json(bool with_curve) const {
       {"rms_speed_m_per_s", number(rms_speed_m_per_s)},
       {"mean_shear_kinetic_energy_J", number(mean_shear_kinetic_energy_J)},
       {"inertial_number", number(inertial_number)},
+      {"platen_speed_m_per_s", number(platen_speed_m_per_s)},
       {"clumps", clumps},
       {"spheres", spheres},
       {"timestep_s", number(timestep_s)},
@@ -200,6 +201,7 @@ TriaxialResult TriaxialResult::from_json(const json& j) {
   r.rms_speed_m_per_s = number(j, "rms_speed_m_per_s");
   r.mean_shear_kinetic_energy_J = number(j, "mean_shear_kinetic_energy_J");
   r.inertial_number = number(j, "inertial_number");
+  r.platen_speed_m_per_s = number(j, "platen_speed_m_per_s");
   r.clumps = j.value("clumps", 0);
   r.spheres = j.value("spheres", 0);
   r.timestep_s = number(j, "timestep_s");
@@ -284,9 +286,13 @@ void check_triaxial_input(const Particle& particle, const TriaxialProtocol& p) {
     throw InputError("protocol.packing.compaction_strain_rate_per_s",
                      "moves the platen faster than LIGGGHTS allows (skin / (2 dt) = " + to_message(v_limit) + " m/s)",
                      to_message(p.packing.compaction_strain_rate_per_s));
-  if (p.loading.strain_rate_per_s * cell.height_m >= v_limit)
+  // The fastest platen: the base speed of the (insertion-cell-sized, so an upper bound)
+  // sample times the fast-rate factor.
+  if (p.platen_speed_m_per_s(cell.height_m) * p.loading.fast_rate_factor >= v_limit)
     throw InputError("protocol.loading.strain_rate_per_s",
-                     "moves the platen faster than LIGGGHTS allows (skin / (2 dt) = " + to_message(v_limit) + " m/s)",
+                     "with rate_rule " + to_string(p.loading.rate_rule) + " and fast_rate_factor " +
+                         to_message(p.loading.fast_rate_factor) + " moves the platen faster than LIGGGHTS allows (skin / (2 dt) = " +
+                         to_message(v_limit) + " m/s)",
                      to_message(p.loading.strain_rate_per_s));
 }
 

@@ -454,7 +454,10 @@ private:
   void shear() {
     StageClock clock(result_.stages, "shear", steps_);
     read_walls();
-    sample_steps_ = static_cast<int>(std::max(1LL, std::llround(p_.loading.sample_strain / p_.loading.strain_rate_per_s / dt_)));
+    // The sample interval: sample_strain at the base platen speed (the rate rule).
+    const double v_nominal = p_.platen_speed_m_per_s(height_);
+    sample_steps_ = static_cast<int>(std::max(1LL, std::llround(p_.loading.sample_strain * height_ / v_nominal / dt_)));
+    e_.command("variable granevo_sample_steps equal " + std::to_string(sample_steps_));
     // Align the time-averaged samples with the start of the compression.
     const long long now = std::llround(*e_.variable("granevo_step"));
     if (now % sample_steps_) {
@@ -470,7 +473,13 @@ private:
     stage("shear");
     e_.command("echo none");
 
-    const double v = p_.loading.strain_rate_per_s * h0_;
+    // v: the base platen speed (loading, and every unload-reload cycle); v_load: the loading
+    // speed now (fast_rate_factor x v beyond fast_after_strain).
+    const double v = p_.platen_speed_m_per_s(h0_);
+    result_.platen_speed_m_per_s = v;
+    result_.inertial_number = p_.inertial_number(h0_);
+    double v_load = v;
+    const double fast = p_.loading.fast_rate_factor;
     const double final_strain = p_.loading.final_strain;
     const std::vector<UnloadReloadCycle> cycles = p_.loading.unload_reload.schedule();
     const double ramp_strain = p_.loading.ramp_strain;
@@ -481,12 +490,13 @@ private:
     const auto mark = [&](LoadPhase phase, int cycle) {
       phase_marks_.push_back({start_step_ + steps_since_start(), static_cast<int>(phase), cycle});
     };
-    const double strain_per_step = v * dt_ / h0_;
-    // Runs at platen speed +-v until the strain reaches `target` (to half a step).
-    const auto run_to = [&](double target, double direction) {
+    const auto per_step = [&](double speed) { return speed * dt_ / h0_; };
+    // Runs at platen speed `speed` (signed) until the strain reaches `target` (to half a step).
+    const auto run_to = [&](double target, double speed) {
+      const double direction = speed > 0 ? 1.0 : -1.0;
       bool init = true;
-      while (direction * (target - strain()) > 0.5 * strain_per_step) {
-        const long long left = std::llround(direction * (target - strain()) / strain_per_step);
+      while (direction * (target - strain()) > 0.5 * per_step(std::abs(speed))) {
+        const long long left = std::llround(direction * (target - strain()) / per_step(std::abs(speed)));
         advance(std::clamp<long long>(left, 1, p_.servo.update_steps), std::exchange(init, false));
       }
     };
@@ -496,26 +506,38 @@ private:
         const UnloadReloadCycle& ur = cycles[next_cycle];
         const double span = std::min(ramp_strain, 0.25 * ur.amplitude);
         const double slow_down_at = ur.at_strain - span;
-        if (strain() + p_.servo.update_steps * strain_per_step >= slow_down_at) {
+        if (strain() + p_.servo.update_steps * per_step(v_load) >= slow_down_at) {
           // Unload by `amplitude` (ramps included), then reload to the reversal strain.
           const int k = static_cast<int>(next_cycle);
-          run_to(slow_down_at, 1.0);
-          ramp(v, 0.0, span);
+          run_to(slow_down_at, v_load);
+          ramp(v_load, 0.0, span);
           const double peak = strain();
           mark(LoadPhase::Unloading, k);
           ramp(0.0, -v, span);
           set_top_velocity(-v);
-          run_to(peak - ur.amplitude + span, -1.0);
+          run_to(peak - ur.amplitude + span, -v);
           ramp(-v, 0.0, span);
           mark(LoadPhase::Reloading, k);
           ramp(0.0, v, span);
           set_top_velocity(v);
-          run_to(peak, 1.0);
+          run_to(peak, v);
           mark(LoadPhase::Loading, k + 1);
+          if (v_load > v) {
+            ramp(v, v_load, ramp_strain);
+            set_top_velocity(v_load);
+          }
           ++next_cycle;
           first = true;
           continue;
         }
+      }
+      if (fast > 1.0 && v_load == v && strain() >= p_.loading.fast_after_strain) {
+        // Beyond the small-strain window: faster (ramped like the start).
+        v_load = fast * v;
+        ramp(v, v_load, ramp_strain);
+        set_top_velocity(v_load);
+        first = true;
+        continue;
       }
       advance(p_.servo.update_steps, std::exchange(first, false));
       progress("shear", strain(), std::min(1.0, strain() / final_strain));

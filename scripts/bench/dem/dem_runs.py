@@ -26,7 +26,28 @@ def provenance():
     except OSError:
         commit, dirty = "unknown", False
     return {"commit": commit + ("+dirty" if dirty else ""), "granevo": GRANEVO, "host_cpus": os.cpu_count(),
-            "date": time.strftime("%Y-%m-%d %H:%M")}
+            "date": time.strftime("%Y-%m-%d %H:%M"), "loadavg_before": loadavg()}
+
+
+def loadavg():
+    """/proc/loadavg now (1, 5 and 15 minute load averages)."""
+    with open("/proc/loadavg") as f:
+        return [float(x) for x in f.read().split()[:3]]
+
+
+def machine_figure(work_dir, steps=6000):
+    """The machine reference figure of a DEM benchmark: LIGGGHTS' own microseconds per
+    sphere-step (CPU) for 200 triangle trimers in a periodic box at 85 kPa (the 'clumps'
+    reference deck, reference.py), measured now. Runs a packing-only granevo run for the deck."""
+    import reference
+    out = os.path.join(work_dir, "machine_figure")
+    cmd = ["nice", "-n", "10", GRANEVO, "triaxial", "--shape", "tri", "--particles", "200", "--seed", "1",
+           "--set", "loading.stop_after=\"packing\"", "--json", "--no-plot", "--out", out]
+    subprocess.run(cmd, capture_output=True, text=True)
+    r = reference.reference_run("clumps", out, os.path.join(work_dir, "machine_figure_ref"), steps)
+    return {"deck": "scripts/bench/dem/reference/periodic.in (clumps), 200 triangle trimers, 85 kPa",
+            "us_per_sphere_step_cpu": r["us_per_sphere_step_cpu"], "us_per_sphere_step_wall": r["us_per_sphere_step_loop"],
+            "timed_steps": steps, "loadavg": loadavg()}
 
 
 def run_key(config, seed):

@@ -133,10 +133,30 @@ struct UnloadReloadSettings {
   [[nodiscard]] std::vector<UnloadReloadCycle> schedule() const;
 };
 
+/// How the platen speed follows from loading.strain_rate_per_s.
+enum class RateRule {
+  /// v = strain_rate_per_s x reference_height_m: one platen speed for every sample size, so a
+  /// compression wave crosses every sample the same number of times per unit of strain and the
+  /// small-strain modulus does not drift with size (docs/triaxial.md, "the rate rule").
+  PlatenSpeed,
+  /// v = strain_rate_per_s x H0 (the sample's own height): the original rule.
+  StrainRate,
+};
+[[nodiscard]] std::string to_string(RateRule r);
+[[nodiscard]] RateRule parse_rate_rule(const std::string& name, const std::string& where = "rate_rule");
+
 /// Strain-controlled axial compression under constant lateral stress.
 struct LoadingSettings {
   double confining_pressure_Pa = 85e3;
+  /// The strain rate of a sample of height reference_height_m (rate_rule platen-speed), or of
+  /// every sample (strain-rate). 1 /s at 0.08 m (about the default 300-trimer sample): 0.08 m/s.
   double strain_rate_per_s = 1.0;
+  RateRule rate_rule = RateRule::PlatenSpeed;
+  double reference_height_m = 0.08;
+  /// Beyond fast_after_strain the platen moves fast_rate_factor times faster (after a ramp;
+  /// unload-reload cycles still run at the base speed). 1: one speed for the whole test.
+  double fast_rate_factor = 1.0;
+  double fast_after_strain = 0.003;
   double final_strain = 0.04;
   double ramp_strain = 2.5e-4;    ///< the platen speed ramps up linearly over this much strain
   double sample_strain = 2.5e-5;  ///< stress-strain sample spacing (each sample is a time average)
@@ -177,6 +197,9 @@ struct NumericsSettings {
   std::optional<double> timestep_s;
   double timestep_fraction = 0.18;
   double neighbor_skin_fraction = 0.4;   ///< neighbour skin / sphere radius
+  /// LIGGGHTS' neigh_modify one (page = 10 x one). LIGGGHTS' default 2000 (page 100000) made
+  /// every mesh wall clear a 100 kB page every step: 13 % of a run's time (docs/triaxial.md).
+  int neighbor_max_per_atom = 200;
 };
 
 /// Extra deck text inserted at a named hook of the template: setup, after_packing,
@@ -223,8 +246,11 @@ struct TriaxialProtocol {
   [[nodiscard]] double sphere_mass_kg() const;
   [[nodiscard]] double damping_Ns_per_m() const;
   [[nodiscard]] double timestep() const;
-  /// I = strain_rate d sqrt(rho / p) with d the sphere diameter.
-  [[nodiscard]] double inertial_number() const;
+  /// The base platen speed for a sample of height H0 (m/s), by loading.rate_rule.
+  [[nodiscard]] double platen_speed_m_per_s(double sample_height_m) const;
+  /// I = strain_rate d sqrt(rho / p) with d the sphere diameter and strain_rate the base
+  /// platen speed / H0 (H0 = reference_height_m if not given).
+  [[nodiscard]] double inertial_number(double sample_height_m = 0.0) const;
 };
 
 /// The hooks a DeckFragment may name.

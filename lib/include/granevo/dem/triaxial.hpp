@@ -57,7 +57,8 @@ struct TriaxialResult {
   double kinetic_energy_J = kUnset;                 ///< at the start of the compression
   double rms_speed_m_per_s = kUnset;                ///< sqrt(2 KE / M) then
   double mean_shear_kinetic_energy_J = kUnset;
-  double inertial_number = 0.0;                  ///< strain rate x d x sqrt(rho / p)
+  double inertial_number = 0.0;                  ///< (base platen speed / H0) x d x sqrt(rho / p)
+  double platen_speed_m_per_s = kUnset;          ///< the base platen speed (loading.rate_rule)
   int clumps = 0;
   int spheres = 0;
   double timestep_s = 0.0;
