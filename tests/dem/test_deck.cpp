@@ -151,3 +151,35 @@ TEST_CASE("deck templates with bad stages or placeholders are refused before LIG
   const DeckInputs spaced{p, tri, cell, derive_seeds(1, 0), "/my run"};
   CHECK_THROWS_AS(triaxial_context(spaced), granevo::InputError);
 }
+
+TEST_CASE("the wall servo's gain keeps a plate stable with up to twice the contacts it assumes", "[unit]") {
+  // The loop granevo sets LIGGGHTS' servo up for: each step the plate velocity is
+  // G (F* - F) and the force answers through springs and dashpots of `contacts` contacts.
+  // A crystallised sphere layer touches a flat wall at 1/(2 sqrt 3 R^2), 1.8x the
+  // A/(2 pi R^2) the gain assumes; with the gain's former bound such a plate oscillated in
+  // place about its target (seen consolidating sphere packings at 40 kPa).
+  const TriaxialProtocol p;
+  const double R = p.particles.sphere_radius_m, area = 40 * R * R;
+  const double assumed = area / (2 * M_PI * R * R);
+  const double k = p.normal_stiffness_N_per_m() * p.walls.stiffness_factor;
+  const double gamma = p.damping_Ns_per_m() * p.walls.damping_factor, dt = p.timestep();
+  const auto settles = [&](double gain, double contacts) {
+    const double target = 10.0;
+    double x = 0, v = 0, f = 0;
+    for (int step = 0; step < 20000; ++step) {
+      v = gain * (target - f);
+      x += v * dt;
+      f = contacts * (k * std::max(x, 0.0) + gamma * (x > 0 ? v : 0.0));
+    }
+    return std::abs(f / target - 1) < 1e-3;
+  };
+  const double g = servo_admittance(p, area);
+  CHECK(settles(g, assumed));
+  CHECK(settles(g, 1.8 * assumed));
+  CHECK(settles(g, 1.95 * assumed));
+  CHECK_FALSE(settles(g, 2.2 * assumed));  // the bound is real
+  // The former gain: 0.5 min(1 / (n k dt), 1 / (n gamma)) oscillates with 1.8x the contacts.
+  const double former = 0.5 * std::min(1 / (assumed * k * dt), 1 / (assumed * gamma));
+  CHECK(settles(former, assumed));
+  CHECK_FALSE(settles(former, 1.8 * assumed));
+}

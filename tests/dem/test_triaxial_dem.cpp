@@ -422,3 +422,40 @@ TEST_CASE("runs in one long-lived worker give the same curves bit for bit as one
   CHECK(reused[1].worker_start_core_seconds == 0.0);
   CHECK(reused[2].message.find("consolidation") != std::string::npos);
 }
+
+TEST_CASE("consecutive small packings of the four stock shapes at 40, 85 and 170 kPa all consolidate or are regenerated", "[dem]") {
+  // The CI version of the 500-packing benchmark (scripts/bench/dem/packings.py): 4 shapes x
+  // 3 pressures x 8 seeds, packing only, the smallest samples the cell allows. None may be
+  // lost: a packing that cannot be consolidated is regenerated with the next derived seed and
+  // listed in rejected_packings.
+  struct Shape {
+    std::string name;
+    int clumps;
+  };
+  const std::vector<Shape> shapes{{"sphere", 250}, {"rod2", 100}, {"rod3", 130}, {"tri", 64}};
+  int runs = 0, regenerated = 0;
+  std::vector<std::string> rejections;
+  for (const auto& shape : shapes)
+    for (double p0 : {40e3, 85e3, 170e3})
+      for (std::uint64_t seed = 1; seed <= 8; ++seed) {
+        TriaxialProtocol p = quick_protocol(shape.clumps, 0.001);
+        p.loading.confining_pressure_Pa = p0;
+        p.loading.stop_after = "packing";
+        RunOptions o;
+        o.run_dir = dem_run_dir("packings_" + shape.name + "_" + std::to_string(static_cast<int>(p0 / 1e3)) + "_" +
+                                std::to_string(seed));
+        const TriaxialResult r = run_triaxial(Particle::from_shape(shape.name), p, seed, o);
+        ++runs;
+        INFO(shape.name << " at " << p0 << " Pa, seed " << seed << ": " << r.message);
+        CHECK(r.ok());
+        CHECK(r.consolidation_stress_error < 0.02);
+        CHECK(static_cast<int>(r.rejected_packings.size()) == r.packing_attempts - 1);
+        if (r.packing_attempts > 1) ++regenerated;
+        for (const auto& why : r.rejected_packings) rejections.push_back(shape.name + " " + std::to_string(p0) + ": " + why);
+      }
+  std::string list;
+  for (const auto& r : rejections) list += "\n  " + r;
+  INFO(runs << " packings, " << regenerated << " regenerated:" << list);
+  CHECK(runs == 96);
+  CHECK(regenerated <= 5);  // regeneration is the exception
+}

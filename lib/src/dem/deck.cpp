@@ -157,8 +157,13 @@ double servo_admittance(const TriaxialProtocol& p, double area) {
   const double contacts = std::max(1.0, area / (2.0 * M_PI * R * R));
   const double k_wall = p.normal_stiffness_N_per_m() * p.walls.stiffness_factor;
   const double gamma_wall = p.damping_Ns_per_m() * p.walls.damping_factor;
-  double limit = 1.0 / (contacts * k_wall * p.timestep());
-  if (gamma_wall > 0) limit = std::min(limit, 1.0 / (contacts * gamma_wall));
+  // The plate's force answers its motion through springs and dashpots at once: with the
+  // velocity set each step from the force (v' = G (F* - F), F = n (k x + gamma v)), the loop
+  // is stable for G n gamma < 1 and G n (k dt + 2 gamma) < 2 (Jury's test on its two
+  // eigenvalues). The latter binds. The former bound, min(1 / (n k dt), 1 / (n gamma)), put the
+  // default walls at 0.92 of the limit for n contacts: a plate with 1.4x the assumed contacts
+  // (a crystallised layer of spheres, 1.8x; spheres wedged in a corner) oscillated in place.
+  const double limit = 2.0 / (contacts * (k_wall * p.timestep() + 2.0 * gamma_wall));
   return p.servo.stability_fraction * limit;
 }
 

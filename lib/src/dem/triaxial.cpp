@@ -131,6 +131,7 @@ json TriaxialResult::to_json(bool with_curve) const {
       {"sample_diameter_m", number(sample_diameter_m)},
       {"max_overlap_ratio", number(max_overlap_ratio)},
       {"servo_gain_scale", servo_gain_scale},
+      {"oscillating_walls", oscillating_walls},
       {"kinetic_energy_J", number(kinetic_energy_J)},
       {"rms_speed_m_per_s", number(rms_speed_m_per_s)},
       {"mean_shear_kinetic_energy_J", number(mean_shear_kinetic_energy_J)},
@@ -197,6 +198,7 @@ TriaxialResult TriaxialResult::from_json(const json& j) {
   r.sample_diameter_m = number(j, "sample_diameter_m");
   r.max_overlap_ratio = number(j, "max_overlap_ratio");
   r.servo_gain_scale = j.value("servo_gain_scale", 1.0);
+  r.oscillating_walls = j.value("oscillating_walls", 0);
   r.kinetic_energy_J = number(j, "kinetic_energy_J");
   r.rms_speed_m_per_s = number(j, "rms_speed_m_per_s");
   r.mean_shear_kinetic_energy_J = number(j, "mean_shear_kinetic_energy_J");

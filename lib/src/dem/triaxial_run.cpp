@@ -240,14 +240,14 @@ private:
   void update_servos(bool top) {
     for (int i = 0; i < n_; ++i) {
       const double target = p0_ * area_[i];
-      const double kp = servo_gain_scale_ * servo_admittance(p_, area_[i]) * target / lateral_vmax_;
+      const double kp = servo_gain_scale_ * wall_gain_[i] * servo_admittance(p_, area_[i]) * target / lateral_vmax_;
       const std::string id = "side" + std::to_string(i);
       e_.command("fix_modify " + id + " servo/target_val " + fmt(target));
       e_.command("fix_modify " + id + " servo/ctrlParam " + fmt(kp) + " 0 0");
     }
     if (top) {
       const double target = p0_ * section_;
-      const double kp = servo_gain_scale_ * servo_admittance(p_, section_) * target / top_vmax_;
+      const double kp = servo_gain_scale_ * wall_gain_[n_] * servo_admittance(p_, section_) * target / top_vmax_;
       e_.command("fix_modify top servo/target_val " + fmt(target));
       e_.command("fix_modify top servo/ctrlParam " + fmt(kp) + " 0 0");
     }
@@ -336,8 +336,12 @@ private:
       update_compaction(mean_stress());
     }
     update_servos(true);
-    int disagree = 0, stalled = 0;
+    int disagree = 0, stalled = 0, static_checks = 0;
     double worst_before = 1e300;
+    const double tol = p_.consolidation.stress_tolerance;
+    // A static sample that has not consolidated after this many servo updates (8000 steps by
+    // default, 3-4x what a normal consolidation needs after the handover) is regenerated.
+    const int static_limit = std::max(10, static_cast<int>(8000 / update));
     while (true) {
       run(update);
       used += update;
@@ -346,23 +350,25 @@ private:
       top = top_stress() / p0_ - 1.0;
       bottom = bottom_stress() / p0_ - 1.0;
       speed = rms_speed();
-      const double tol = p_.consolidation.stress_tolerance;
       const bool ok = std::abs(lat) < tol && std::abs(top) < tol && std::abs(bottom) < tol &&
                       speed < p_.consolidation.speed_tolerance_m_per_s;
       held = ok ? held + 1 : 0;
       // A static sample carries the same axial force at both platens. This LIGGGHTS build
       // occasionally stops counting some contacts in the top servo platen's force (seen after
       // violent compaction); such a packing is regenerated, never measured.
-      const bool still = speed < p_.consolidation.speed_tolerance_m_per_s && std::abs(lat) < tol;
-      disagree = still && std::abs(top_stress() - bottom_stress()) > 0.05 * p0_ ? disagree + 1 : 0;
+      const bool still = speed < p_.consolidation.speed_tolerance_m_per_s;
+      disagree = still && std::abs(lat) < tol && std::abs(top_stress() - bottom_stress()) > 0.05 * p0_ ? disagree + 1 : 0;
       if (disagree >= 5)
         throw RejectedPacking{"platen forces disagree in a static sample (top " + fmt(std::round(top_stress())) +
                               " Pa, bottom " + fmt(std::round(bottom_stress())) + " Pa): LIGGGHTS lost contacts of the top platen"};
+      // A wall servo oscillating in place (its force alternating step to step about the
+      // target, sampled here at random phase) shows as errors of changing sign in a still
+      // sample: halve that wall's gain (to 1/16).
+      damp_oscillating_walls(still);
       // A static sample whose wall stresses stop approaching the target will not get there
       // (a wall servo that lost track, seen on very small samples): make a new packing.
       const double worst = std::max({std::abs(lat), std::abs(top), std::abs(bottom)});
-      const bool stuck = speed < p_.consolidation.speed_tolerance_m_per_s && worst > tol &&
-                         std::abs(worst - worst_before) < 0.1 * tol;
+      const bool stuck = still && worst > tol && std::abs(worst - worst_before) < 0.1 * tol;
       stalled = stuck ? stalled + 1 : 0;
       worst_before = worst;
       // The admittance assumes the linear contact's stiffness and damping; stiffer contacts
@@ -377,20 +383,26 @@ private:
         throw RejectedPacking{"consolidation stalled in a static sample " + fmt(worst) +
                               " from the target stress (lateral " + fmt(lat) + ", top " + fmt(top) + ", bottom " +
                               fmt(bottom) + ")"};
+      static_checks = still && !ok ? static_checks + 1 : 0;
       update_servos(true);
-      progress("consolidate", 0, std::min(0.99, static_cast<double>(used) / max_steps),
-               "lateral " + fmt(std::round(lateral_stress())) + " Pa, axial " + fmt(std::round(top_stress())) +
-                   " Pa, rms speed " + fmt(speed) + " m/s");
+      if (options_.on_progress) {
+        const auto [lo, hi] = plate_range();
+        progress("consolidate", 0, std::min(0.99, static_cast<double>(used) / max_steps),
+                 "lateral " + fmt(std::round(lateral_stress())) + " Pa (plates " + fmt(std::round(1000 * lo) / 1000) + "-" +
+                     fmt(std::round(1000 * hi) / 1000) + " of the target), axial " + fmt(std::round(top_stress())) +
+                     " Pa, rms speed " + fmt(speed) + " m/s");
+      }
       if (held >= p_.consolidation.hold_checks) break;
-      if (used >= max_steps) {
+      if (static_checks >= static_limit || used >= max_steps) {
         e_.command("write_dump all custom/vtk " + result_.run_dir + "/failed_packing.vtk id type x y z vx vy vz radius");
-        double lo = 1e300, hi = -1e300;
-        for (int i = 0; i < n_; ++i) lo = std::min(lo, force_[i] / area_[i]), hi = std::max(hi, force_[i] / area_[i]);
-        throw RunFailure{"the confining stress was not reached within consolidation.max_time_s = " +
-                         fmt(p_.consolidation.max_time_s) + " s: lateral stress error " + fmt(lat) +
-                         " (plates from " + fmt(lo / p0_) + " to " + fmt(hi / p0_) + " of the target), axial " +
-                         fmt(top) + ", bottom " + fmt(bottom) + ", rms speed " + fmt(speed) +
-                         " m/s (top platen at z = " + fmt(z_top_) + " m; particles in failed_packing.vtk)"};
+        const auto [lo, hi] = plate_range();
+        const std::string why = static_checks >= static_limit
+                                    ? "static for " + std::to_string(static_checks * update) + " steps"
+                                    : "within consolidation.max_time_s = " + fmt(p_.consolidation.max_time_s) + " s";
+        throw RejectedPacking{"the confining stress was not reached (" + why + "): lateral stress error " + fmt(lat) +
+                              " (plates from " + fmt(lo) + " to " + fmt(hi) + " of the target), axial " + fmt(top) +
+                              ", bottom " + fmt(bottom) + ", rms speed " + fmt(speed) + " m/s (top platen at z = " +
+                              fmt(z_top_) + " m; particles in failed_packing.vtk)"};
       }
     }
     result_.confining_pressure_measured_Pa = lateral_stress();
@@ -404,6 +416,34 @@ private:
     result_.packing_fraction = solid_volume_ / (section_ * height_);
     result_.sample_height_m = height_;
     result_.sample_diameter_m = 2.0 * mean_apothem();
+  }
+
+  // The lowest and highest plate stress / target.
+  std::pair<double, double> plate_range() const {
+    double lo = 1e300, hi = -1e300;
+    for (int i = 0; i < n_; ++i) lo = std::min(lo, force_[i] / area_[i] / p0_), hi = std::max(hi, force_[i] / area_[i] / p0_);
+    return {lo, hi};
+  }
+
+  void damp_oscillating_walls(bool still) {
+    const double tol = p_.consolidation.stress_tolerance;
+    for (int i = 0; i <= n_; ++i) {
+      const double err = i < n_ ? force_[i] / (p0_ * area_[i]) - 1.0 : top_stress() / p0_ - 1.0;
+      auto& signs = error_signs_[i];
+      if (!still || std::abs(err) < tol) {
+        signs.clear();
+        continue;
+      }
+      signs.push_back(err > 0 ? 1 : -1);
+      if (signs.size() > 6) signs.erase(signs.begin());
+      int flips = 0;
+      for (std::size_t k = 1; k < signs.size(); ++k) flips += signs[k] != signs[k - 1];
+      if (signs.size() == 6 && flips >= 3 && wall_gain_[i] > 1.0 / 16) {
+        wall_gain_[i] *= 0.5;
+        signs.clear();
+        result_.oscillating_walls += 1;
+      }
+    }
   }
 
   void check_overlaps() {
@@ -561,6 +601,11 @@ private:
   double dt_ = 0, p0_ = 0, total_mass_ = 0, lateral_vmax_ = 0, top_vmax_ = 0;
   // Multiplies the servo admittance; halved when a static sample stops approaching its target.
   double servo_gain_scale_ = 1.0;
+  // Per wall (plates, then the top platen): a further factor, halved for a wall whose force
+  // alternates about its target (a servo oscillating in place), and the signs of its last
+  // errors.
+  std::vector<double> wall_gain_ = std::vector<double>(n_ + 1, 1.0);
+  std::vector<std::vector<int>> error_signs_ = std::vector<std::vector<int>>(n_ + 1);
   long long steps_ = 0, start_step_ = 0;
   double z0_ = 0, h0_ = 0, a0_ = 0;
   double solid_volume_ = 0;  // of all clumps, from the grown radii

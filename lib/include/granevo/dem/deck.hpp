@@ -64,8 +64,9 @@ struct DeckSeeds {
 [[nodiscard]] DeckSeeds derive_seeds(std::uint64_t seed, int attempt);
 
 /// Servo admittances G (m / (N s)), wall velocity = G (F_target - F), from the explicit
-/// stability limit of a wall of area A: min(1 / (K dt), 1 / (n gamma)) x stability_fraction,
-/// with n = A / (2 pi R^2) wall contacts of stiffness K = n k_wall and damping gamma_wall.
+/// stability limit of a wall of area A: 2 / (n (k_wall dt + 2 gamma_wall)) x
+/// stability_fraction, with n = A / (2 pi R^2) wall contacts of stiffness k_wall and damping
+/// gamma_wall (stable up to 1 / stability_fraction times that many contacts).
 [[nodiscard]] double servo_admittance(const TriaxialProtocol& protocol, double wall_area_m2);
 
 struct DeckInputs {

@@ -54,6 +54,7 @@ struct TriaxialResult {
   double sample_diameter_m = kUnset;                ///< 2 x mean apothem of the plate polygon
   double max_overlap_ratio = kUnset;                ///< largest grain-grain overlap / R after packing
   double servo_gain_scale = 1.0;                    ///< < 1 where consolidation had to lower the servo gain
+  int oscillating_walls = 0;                        ///< times consolidation halved one wall's gain (its force alternated about the target)
   double kinetic_energy_J = kUnset;                 ///< at the start of the compression
   double rms_speed_m_per_s = kUnset;                ///< sqrt(2 KE / M) then
   double mean_shear_kinetic_energy_J = kUnset;
