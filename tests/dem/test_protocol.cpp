@@ -32,7 +32,7 @@ TEST_CASE("default protocol is the paper's and validates", "[unit]") {
   CHECK(p.analysis.window_strain == 0.0025);
   // sqrt(m / k_n) = 8.45 us for a 2.5 mm sphere of density 1200.
   CHECK(std::sqrt(p.sphere_mass_kg() / p.normal_stiffness_N_per_m()) == Approx(8.45e-6).epsilon(1e-3));
-  // I = rate d sqrt(rho / p) = 1 x 5e-3 x sqrt(1200 / 85e3).
+  // I = rate d sqrt(rho / p) = 1 x 5e-3 x sqrt(1200 / 85e3) (at the reference height).
   CHECK(p.inertial_number() == Approx(5e-3 * std::sqrt(1200.0 / 85e3)));
 }
 
@@ -85,4 +85,74 @@ TEST_CASE("protocol errors name the key path and the value", "[unit]") {
             "protocol.contact.properties.kn.walls: is not a known key") == 0);
   CHECK(error_of(json::array()).find("protocol: must be a JSON object") == 0);
   CHECK(error_of({{"contact", {{"normal_model", "hooke stiffness"}}}}).find("must be one word") != std::string::npos);
+}
+
+TEST_CASE("unload-reload cycles: the single-cycle keys, a list of cycles, and their errors", "[unit]") {
+  // The original one-cycle keys still mean one cycle.
+  const TriaxialProtocol one = TriaxialProtocol::from_json(
+      {{"loading", {{"unload_reload", {{"enabled", true}, {"at_strain", 0.002}, {"amplitude", 0.0004}}}}}});
+  REQUIRE(one.loading.unload_reload.schedule().size() == 1);
+  CHECK(one.loading.unload_reload.schedule()[0].at_strain == 0.002);
+  CHECK(one.loading.unload_reload.schedule()[0].amplitude == 0.0004);
+  CHECK(TriaxialProtocol{}.loading.unload_reload.schedule().empty());
+  // A list of cycles switches them on by itself, and round-trips.
+  const json list = {{"loading",
+                      {{"final_strain", 0.02},
+                       {"unload_reload",
+                        {{"cycles", {{{"at_strain", 0.002}, {"amplitude", 0.0005}}, {{"at_strain", 0.01}, {"amplitude", 0.002}}}}}}}}};
+  const TriaxialProtocol many = TriaxialProtocol::from_json(list);
+  const auto schedule = many.loading.unload_reload.schedule();
+  REQUIRE(schedule.size() == 2);
+  CHECK(schedule[1].at_strain == 0.01);
+  CHECK(schedule[1].amplitude == 0.002);
+  CHECK(TriaxialProtocol::from_json(many.to_json()).to_json() == many.to_json());
+  // "enabled": false keeps a listed schedule off (what a packing probe does).
+  json off = list;
+  off["loading"]["unload_reload"]["enabled"] = false;
+  CHECK(TriaxialProtocol::from_json(off).loading.unload_reload.schedule().empty());
+  // Errors name the cycle.
+  json bad = list;
+  bad["loading"]["unload_reload"]["cycles"][1] = {{"at_strain", 0.0015}, {"amplitude", 0.001}};
+  CHECK(error_of(bad).find("protocol.loading.unload_reload.cycles[1].at_strain: must be above the previous cycle's") == 0);
+  bad = list;
+  bad["loading"]["unload_reload"]["cycles"][0]["amplitude"] = 0.003;
+  CHECK(error_of(bad) == "protocol.loading.unload_reload.cycles[0].amplitude: must be < its at_strain, got 0.003");
+  bad = list;
+  bad["loading"]["unload_reload"]["cycles"][1]["at_strain"] = 0.05;
+  CHECK(error_of(bad) == "protocol.loading.unload_reload.cycles[1].at_strain: must be < loading.final_strain, got 0.05");
+  bad = list;
+  bad["loading"]["unload_reload"]["cycles"][0]["strain"] = 0.001;
+  CHECK(error_of(bad).find("protocol.loading.unload_reload.cycles[0].strain: is not a known key") == 0);
+  // The unload-reload estimator accepts a list of cycles.
+  json est = list;
+  est["analysis"]["estimator"] = "unload-reload";
+  CHECK(error_of(est) == "no error");
+}
+
+TEST_CASE("loading.stop_after: shear (default) or packing", "[unit]") {
+  CHECK(TriaxialProtocol{}.loading.stop_after == "shear");
+  CHECK_FALSE(TriaxialProtocol{}.loading.packing_only());
+  const TriaxialProtocol p = TriaxialProtocol::from_json({{"loading", {{"stop_after", "packing"}}}});
+  CHECK(p.loading.packing_only());
+  CHECK(TriaxialProtocol::from_json(p.to_json()).loading.packing_only());
+  CHECK(error_of({{"loading", {{"stop_after", "consolidation"}}}}) ==
+        "protocol.loading.stop_after: must be one of shear, packing, got 'consolidation'");
+}
+
+TEST_CASE("rate rule: one platen speed for every sample, or the sample's own strain rate", "[unit]") {
+  TriaxialProtocol p;
+  CHECK(p.loading.rate_rule == RateRule::PlatenSpeed);
+  // The default: 1 /s at the 0.08 m reference height, whatever the sample's height.
+  CHECK(p.platen_speed_m_per_s(0.05) == Approx(0.08));
+  CHECK(p.platen_speed_m_per_s(0.2) == Approx(0.08));
+  // I = (v / H0) d sqrt(rho / p): a taller sample is strained more slowly.
+  CHECK(p.inertial_number(0.16) == Approx(0.5 * p.inertial_number(0.08)));
+  CHECK(p.inertial_number() == Approx(5e-3 * std::sqrt(1200.0 / 85e3)));
+  const TriaxialProtocol old = TriaxialProtocol::from_json({{"loading", {{"rate_rule", "strain-rate"}}}});
+  CHECK(old.platen_speed_m_per_s(0.2) == Approx(0.2));
+  CHECK(TriaxialProtocol::from_json(old.to_json()).loading.rate_rule == RateRule::StrainRate);
+  CHECK(error_of({{"loading", {{"rate_rule", "inertial"}}}}) ==
+        "protocol.loading.rate_rule: must be one of platen-speed, strain-rate, got 'inertial'");
+  CHECK(error_of({{"loading", {{"fast_rate_factor", 0.5}}}}) == "protocol.loading.fast_rate_factor: must be in [1, 100], got 0.5");
+  CHECK(error_of({{"numerics", {{"neighbor_max_per_atom", 5}}}}).find("protocol.numerics.neighbor_max_per_atom: must be in") == 0);
 }

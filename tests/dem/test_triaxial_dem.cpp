@@ -285,3 +285,177 @@ TEST_CASE("granevo triaxial writes its outputs and exits non-zero for a broken t
   CHECK(bj.at("status") == "failed");
   CHECK(bj.at("message").get<std::string>().find("Unknown command: bogus_command") != std::string::npos);
 }
+
+TEST_CASE("a packing-only run returns the consolidated state of the full test, and costs only the packing", "[dem]") {
+  // loading.stop_after = "packing": the same packing as the full test with the same seed (the
+  // trajectories are identical up to the compression), no curve, no shear stage.
+  TriaxialProtocol full = quick_protocol(100, 0.001);
+  TriaxialProtocol packing = full;
+  packing.loading.stop_after = "packing";
+  RunOptions o;
+  o.run_dir = dem_run_dir("packing_only");
+  const TriaxialResult r = run_triaxial(Particle::from_shape("rod2"), packing, 4, o);
+  o.run_dir = dem_run_dir("packing_only_full");
+  const TriaxialResult f = run_triaxial(Particle::from_shape("rod2"), full, 4, o);
+  INFO(r.message << " / " << f.message);
+  REQUIRE(r.ok());
+  REQUIRE(f.ok());
+  CHECK(r.curve.size() == 0);
+  CHECK(std::isnan(r.youngs_modulus_Pa));
+  CHECK(r.packing_fraction == f.packing_fraction);
+  CHECK(r.confining_pressure_measured_Pa == f.confining_pressure_measured_Pa);
+  CHECK(r.packing_fraction > 0.4);
+  CHECK(r.packing_fraction < 0.75);
+  CHECK(std::abs(r.confining_pressure_measured_Pa / 85e3 - 1) < 0.02);
+  long long shear_steps = 0;
+  for (const auto& s : f.stages)
+    if (s.name == "shear") shear_steps = s.steps;
+  CHECK(shear_steps > 0);
+  for (const auto& s : r.stages) CHECK(s.name != "shear");
+  CHECK(r.steps == f.steps - shear_steps);
+  CHECK(std::filesystem::exists(o.run_dir / "packing.vtk"));
+}
+
+TEST_CASE("several unload-reload cycles in one test: every sample tagged, a modulus per cycle", "[dem]") {
+  TriaxialProtocol p = quick_protocol(100, 0.005);
+  p.loading.unload_reload.cycles = {{0.002, 0.0003}, {0.004, 0.0004}};
+  p.loading.unload_reload.enabled = true;
+  RunOptions o;
+  o.run_dir = dem_run_dir("cycles");
+  const TriaxialResult r = run_triaxial(Particle::from_shape("tri"), p, 6, o);
+  INFO(r.message);
+  REQUIRE(r.ok());
+  // The branches come in order: loading 0, unloading 0, reloading 0, loading 1, ..., loading 2.
+  std::vector<std::pair<int, int>> branches;
+  for (std::size_t i = 0; i < r.curve.size(); ++i)
+    if (branches.empty() || branches.back() != std::make_pair(r.curve.phase[i], r.curve.cycle[i]))
+      branches.emplace_back(r.curve.phase[i], r.curve.cycle[i]);
+  const std::vector<std::pair<int, int>> expected{{0, 0}, {1, 0}, {2, 0}, {0, 1}, {1, 1}, {2, 1}, {0, 2}};
+  CHECK(branches == expected);
+  REQUIRE(r.moduli.cycles.size() == 2);
+  for (std::size_t k = 0; k < 2; ++k) {
+    const CycleModulus& c = r.moduli.cycles[k];
+    const UnloadReloadCycle& want = p.loading.unload_reload.cycles[k];
+    INFO("cycle " << k << ": reversal " << c.reversal_strain << ", turning " << c.turning_strain << ", unloading "
+                  << c.unloading_Pa << " Pa, secant " << c.secant_Pa << " Pa, loading " << r.moduli.small_strain_slope_Pa);
+    // The platen reverses at the requested strain (the last sample before the reversal is up
+    // to one sample interval earlier) and turns back after the amplitude.
+    CHECK(c.reversal_strain == Approx(want.at_strain).margin(1.5 * p.loading.sample_strain));
+    CHECK(c.reversal_strain - c.turning_strain == Approx(want.amplitude).margin(2 * p.loading.sample_strain));
+    // Unloading probes the contacts: stiffer than the loading path, which has softened by
+    // friction up to the reversal (its secant there).
+    const double loading_secant = (c.reversal_stress_Pa - r.curve.axial_stress_Pa.front()) / c.reversal_strain;
+    CHECK(c.unloading_Pa > 1.2 * loading_secant);
+    CHECK(c.secant_Pa > loading_secant);
+    CHECK(c.unloading_points >= 5);
+  }
+  CHECK(r.moduli.unload_reload_Pa == r.moduli.cycles[0].unloading_Pa);
+  // The CSV carries the cycle column.
+  const std::string csv = io::read_text(o.run_dir / "stress_strain.csv");
+  CHECK(csv.rfind("axial_strain,axial_stress_Pa,lateral_stress_Pa,volumetric_strain,packing_fraction,phase,cycle\n", 0) == 0);
+}
+
+TEST_CASE("runs in one long-lived worker give the same curves bit for bit as one fresh worker per run", "[dem]") {
+  // Different shapes, pressures and seeds, a run that fails inside LIGGGHTS without ending the
+  // worker (unreachable consolidation), one whose deck error ends it, and a timeout.
+  struct Job {
+    std::string name, shape;
+    int clumps;
+    double pressure_Pa;
+    std::uint64_t seed;
+    std::string breaks;  // "", "consolidation", "deck", "timeout"
+  };
+  const std::vector<Job> jobs{{"tri85", "tri", 100, 85e3, 1, ""},
+                              {"rod2_40", "rod2", 100, 40e3, 2, ""},
+                              {"unconsolidated", "tri", 100, 85e3, 3, "consolidation"},
+                              {"rod3_170", "rod3", 130, 170e3, 4, ""},
+                              {"deck_error", "tri", 100, 85e3, 5, "deck"},
+                              {"sphere", "sphere", 150, 85e3, 6, ""},
+                              {"timeout", "tri", 100, 85e3, 7, "timeout"},
+                              {"tri85_again", "tri", 100, 85e3, 1, ""}};
+  const auto run = [&](const Job& j, bool reuse) {
+    TriaxialProtocol p = quick_protocol(j.clumps, 0.0008);
+    p.loading.confining_pressure_Pa = j.pressure_Pa;
+    if (j.shape == "sphere") p.walls.lateral_plates = 8;
+    if (j.breaks == "consolidation") p.consolidation.max_time_s = 0.003;
+    if (j.breaks == "deck") p.deck.fragments.push_back({"before_shear", "fix oops all nonexistent_style 3"});
+    RunOptions o;
+    o.run_dir = dem_run_dir("reuse_" + std::string(reuse ? "one_" : "fresh_") + j.name);
+    o.reuse_worker = reuse;
+    if (j.breaks == "timeout") o.timeout_s = 0.3;
+    return run_triaxial(Particle::from_shape(j.shape), p, j.seed, o);
+  };
+  std::vector<TriaxialResult> reused, fresh;
+  for (const auto& j : jobs) reused.push_back(run(j, true));
+  for (const auto& j : jobs) fresh.push_back(run(j, false));
+  for (std::size_t i = 0; i < jobs.size(); ++i) {
+    const TriaxialResult &a = reused[i], &b = fresh[i];
+    INFO(jobs[i].name << ": reused " << a.status << " (" << a.message << "), fresh " << b.status << " (" << b.message << ")");
+    CHECK(a.status == b.status);
+    CHECK(a.ok() == jobs[i].breaks.empty());
+    CHECK_FALSE(b.worker_reused);
+    if (!a.ok()) {
+      CHECK(a.message.substr(0, 40) == b.message.substr(0, 40));
+      continue;
+    }
+    CHECK(a.curve.axial_strain == b.curve.axial_strain);
+    CHECK(a.curve.axial_stress_Pa == b.curve.axial_stress_Pa);
+    CHECK(a.curve.lateral_stress_Pa == b.curve.lateral_stress_Pa);
+    CHECK(a.curve.volumetric_strain == b.curve.volumetric_strain);
+    CHECK(a.packing_fraction == b.packing_fraction);
+    CHECK(a.youngs_modulus_Pa == b.youngs_modulus_Pa);
+    CHECK(a.steps == b.steps);
+  }
+  // The same job at the start and at the end of the sequence: the same curve.
+  CHECK(reused.back().curve.axial_stress_Pa == reused.front().curve.axial_stress_Pa);
+  // One worker ran the first four jobs (a LIGGGHTS-side failure keeps it); the deck error
+  // ended it, the timeout killed its successor, and each time the next job got a new one.
+  CHECK(reused[0].worker_run == 1);
+  CHECK(reused[1].worker_run == 2);
+  CHECK(reused[3].worker_run == 4);
+  CHECK(reused[3].worker_reused);
+  CHECK(reused[4].message.find("nonexistent_style") != std::string::npos);
+  CHECK(reused[5].worker_run == 1);
+  CHECK(reused[6].message.find("timed out") != std::string::npos);
+  CHECK(reused[7].worker_run == 1);
+  CHECK(reused[0].worker_start_core_seconds > 0.0);
+  CHECK(reused[1].worker_start_core_seconds == 0.0);
+  CHECK(reused[2].message.find("consolidation") != std::string::npos);
+}
+
+TEST_CASE("consecutive small packings of the four stock shapes at 40, 85 and 170 kPa all consolidate or are regenerated", "[dem]") {
+  // The CI version of the 500-packing benchmark (scripts/bench/dem/packings.py): 4 shapes x
+  // 3 pressures x 8 seeds, packing only, the smallest samples the cell allows. None may be
+  // lost: a packing that cannot be consolidated is regenerated with the next derived seed and
+  // listed in rejected_packings.
+  struct Shape {
+    std::string name;
+    int clumps;
+  };
+  const std::vector<Shape> shapes{{"sphere", 250}, {"rod2", 100}, {"rod3", 130}, {"tri", 64}};
+  int runs = 0, regenerated = 0;
+  std::vector<std::string> rejections;
+  for (const auto& shape : shapes)
+    for (double p0 : {40e3, 85e3, 170e3})
+      for (std::uint64_t seed = 1; seed <= 8; ++seed) {
+        TriaxialProtocol p = quick_protocol(shape.clumps, 0.001);
+        p.loading.confining_pressure_Pa = p0;
+        p.loading.stop_after = "packing";
+        RunOptions o;
+        o.run_dir = dem_run_dir("packings_" + shape.name + "_" + std::to_string(static_cast<int>(p0 / 1e3)) + "_" +
+                                std::to_string(seed));
+        const TriaxialResult r = run_triaxial(Particle::from_shape(shape.name), p, seed, o);
+        ++runs;
+        INFO(shape.name << " at " << p0 << " Pa, seed " << seed << ": " << r.message);
+        CHECK(r.ok());
+        CHECK(r.consolidation_stress_error < 0.02);
+        CHECK(static_cast<int>(r.rejected_packings.size()) == r.packing_attempts - 1);
+        if (r.packing_attempts > 1) ++regenerated;
+        for (const auto& why : r.rejected_packings) rejections.push_back(shape.name + " " + std::to_string(p0) + ": " + why);
+      }
+  std::string list;
+  for (const auto& r : rejections) list += "\n  " + r;
+  INFO(runs << " packings, " << regenerated << " regenerated:" << list);
+  CHECK(runs == 96);
+  CHECK(regenerated <= 5);  // regeneration is the exception
+}

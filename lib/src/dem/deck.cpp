@@ -157,8 +157,13 @@ double servo_admittance(const TriaxialProtocol& p, double area) {
   const double contacts = std::max(1.0, area / (2.0 * M_PI * R * R));
   const double k_wall = p.normal_stiffness_N_per_m() * p.walls.stiffness_factor;
   const double gamma_wall = p.damping_Ns_per_m() * p.walls.damping_factor;
-  double limit = 1.0 / (contacts * k_wall * p.timestep());
-  if (gamma_wall > 0) limit = std::min(limit, 1.0 / (contacts * gamma_wall));
+  // The plate's force answers its motion through springs and dashpots at once: with the
+  // velocity set each step from the force (v' = G (F* - F), F = n (k x + gamma v)), the loop
+  // is stable for G n gamma < 1 and G n (k dt + 2 gamma) < 2 (Jury's test on its two
+  // eigenvalues). The latter binds. The former bound, min(1 / (n k dt), 1 / (n gamma)), put the
+  // default walls at 0.92 of the limit for n contacts: a plate with 1.4x the assumed contacts
+  // (a crystallised layer of spheres, 1.8x; spheres wedged in a corner) oscillated in place.
+  const double limit = 2.0 / (contacts * (k_wall * p.timestep() + 2.0 * gamma_wall));
   return p.servo.stability_fraction * limit;
 }
 
@@ -255,6 +260,7 @@ TemplateContext triaxial_context(const DeckInputs& in) {
   t.set("run_dir", in.run_dir);
   t.set("box_half_width_m", c.box_half_width_m).set("box_zlo_m", c.box_zlo_m).set("box_zhi_m", c.box_zhi_m);
   t.set("skin_m", p.numerics.neighbor_skin_fraction * R).set("timestep_s", dt);
+  t.set("neighbor_one", p.numerics.neighbor_max_per_atom).set("neighbor_page", 10 * p.numerics.neighbor_max_per_atom);
 
   // Contact law.
   std::string model = "model " + p.contact.normal_model + " tangential " + p.contact.tangential_model;
@@ -342,8 +348,9 @@ TemplateContext triaxial_context(const DeckInputs& in) {
   t.set("packing_damping_Ns_per_m",
         p.packing.damping_time_s > 0 ? p.sphere_mass_kg() / p.packing.damping_time_s : 0.0);
 
-  const double sample_dt = p.loading.sample_strain / p.loading.strain_rate_per_s;
-  t.set("sample_steps", std::max(1LL, std::llround(sample_dt / dt)));
+  // The sample interval depends on the sample's height (the rate rule): granevo sets the
+  // variable before the shear stage.
+  t.set("sample_steps", "${granevo_sample_steps}");
   t.set("shear_file", in.run_dir + "/shear_samples.txt");
   t.set("dump_file", in.run_dir + "/packing.vtk");
   for (const auto& hook : deck_hooks()) t.set("hook_" + hook, hook_text(p, hook));

@@ -30,6 +30,14 @@ ModulusEstimator parse_modulus_estimator(const std::string& name, const std::str
                    "'" + name + "'");
 }
 
+std::string to_string(RateRule r) { return r == RateRule::PlatenSpeed ? "platen-speed" : "strain-rate"; }
+
+RateRule parse_rate_rule(const std::string& name, const std::string& where) {
+  if (name == "platen-speed") return RateRule::PlatenSpeed;
+  if (name == "strain-rate") return RateRule::StrainRate;
+  throw InputError(where, "must be one of platen-speed, strain-rate", "'" + name + "'");
+}
+
 const std::vector<std::string>& deck_hooks() {
   static const std::vector<std::string> hooks{"setup", "after_packing", "before_shear", "finish"};
   return hooks;
@@ -76,6 +84,12 @@ PropertyValue property_from_json(const json& j, const std::string& where) {
 
 }  // namespace
 
+std::vector<UnloadReloadCycle> UnloadReloadSettings::schedule() const {
+  if (!enabled) return {};
+  if (!cycles.empty()) return cycles;
+  return {UnloadReloadCycle{at_strain, amplitude}};
+}
+
 TriaxialProtocol TriaxialProtocol::fitness() {
   TriaxialProtocol p;
   p.loading.final_strain = 0.003;
@@ -107,8 +121,14 @@ double TriaxialProtocol::timestep() const {
                              : numerics.timestep_fraction * std::sqrt(sphere_mass_kg() / normal_stiffness_N_per_m());
 }
 
-double TriaxialProtocol::inertial_number() const {
-  return loading.strain_rate_per_s * 2.0 * particles.sphere_radius_m *
+double TriaxialProtocol::platen_speed_m_per_s(double sample_height_m) const {
+  return loading.strain_rate_per_s *
+         (loading.rate_rule == RateRule::PlatenSpeed ? loading.reference_height_m : sample_height_m);
+}
+
+double TriaxialProtocol::inertial_number(double sample_height_m) const {
+  const double h = sample_height_m > 0 ? sample_height_m : loading.reference_height_m;
+  return platen_speed_m_per_s(h) / h * 2.0 * particles.sphere_radius_m *
          std::sqrt(particles.density_kg_per_m3 / loading.confining_pressure_Pa);
 }
 
@@ -187,6 +207,10 @@ void TriaxialProtocol::validate(const std::string& where) const {
 
   positive(loading.confining_pressure_Pa, p + "loading.confining_pressure_Pa");
   positive(loading.strain_rate_per_s, p + "loading.strain_rate_per_s");
+  positive(loading.reference_height_m, p + "loading.reference_height_m");
+  require(std::isfinite(loading.fast_rate_factor) && loading.fast_rate_factor >= 1.0 && loading.fast_rate_factor <= 100.0,
+          p + "loading.fast_rate_factor", "must be in [1, 100]", loading.fast_rate_factor);
+  positive(loading.fast_after_strain, p + "loading.fast_after_strain");
   require(std::isfinite(loading.final_strain) && loading.final_strain > 0.0 && loading.final_strain <= 0.3,
           p + "loading.final_strain", "must be in (0, 0.3]", loading.final_strain);
   non_negative(loading.ramp_strain, p + "loading.ramp_strain");
@@ -195,14 +219,30 @@ void TriaxialProtocol::validate(const std::string& where) const {
   positive(loading.sample_strain, p + "loading.sample_strain");
   require(loading.sample_strain <= loading.final_strain / 10.0, p + "loading.sample_strain",
           "must be <= loading.final_strain / 10", loading.sample_strain);
-  if (loading.unload_reload.enabled) {
-    positive(loading.unload_reload.at_strain, p + "loading.unload_reload.at_strain");
-    positive(loading.unload_reload.amplitude, p + "loading.unload_reload.amplitude");
-    require(loading.unload_reload.amplitude < loading.unload_reload.at_strain, p + "loading.unload_reload.amplitude",
-            "must be < loading.unload_reload.at_strain", loading.unload_reload.amplitude);
-    require(loading.unload_reload.at_strain < loading.final_strain, p + "loading.unload_reload.at_strain",
-            "must be < loading.final_strain", loading.unload_reload.at_strain);
+  {
+    const auto& ur = loading.unload_reload;
+    const std::string key = p + "loading.unload_reload";
+    if (ur.enabled && ur.cycles.empty()) {
+      positive(ur.at_strain, key + ".at_strain");
+      positive(ur.amplitude, key + ".amplitude");
+      require(ur.amplitude < ur.at_strain, key + ".amplitude", "must be < loading.unload_reload.at_strain", ur.amplitude);
+      require(ur.at_strain < loading.final_strain, key + ".at_strain", "must be < loading.final_strain", ur.at_strain);
+    }
+    for (std::size_t i = 0; i < ur.cycles.size(); ++i) {
+      const auto& c = ur.cycles[i];
+      const std::string at = key + ".cycles[" + std::to_string(i) + "]";
+      positive(c.at_strain, at + ".at_strain");
+      positive(c.amplitude, at + ".amplitude");
+      require(c.amplitude < c.at_strain, at + ".amplitude", "must be < its at_strain", c.amplitude);
+      require(c.at_strain < loading.final_strain, at + ".at_strain", "must be < loading.final_strain", c.at_strain);
+      if (i > 0)
+        require(c.at_strain > ur.cycles[i - 1].at_strain, at + ".at_strain",
+                "must be above the previous cycle's at_strain (" + to_message(ur.cycles[i - 1].at_strain) + ")",
+                c.at_strain);
+    }
   }
+  if (loading.stop_after != "shear" && loading.stop_after != "packing")
+    throw InputError(p + "loading.stop_after", "must be one of shear, packing", "'" + loading.stop_after + "'");
 
   positive(analysis.small_strain_window, p + "analysis.small_strain_window");
   require(analysis.small_strain_window <= loading.final_strain, p + "analysis.small_strain_window",
@@ -215,7 +255,7 @@ void TriaxialProtocol::validate(const std::string& where) const {
     const std::string key = p + "analysis.secant_strains[" + std::to_string(i) + "]";
     positive(analysis.secant_strains[i], key);  // beyond loading.final_strain it comes out NaN
   }
-  if (analysis.estimator == ModulusEstimator::UnloadReload && !loading.unload_reload.enabled)
+  if (analysis.estimator == ModulusEstimator::UnloadReload && loading.unload_reload.schedule().empty())
     throw InputError(p + "analysis.estimator", "unload-reload needs loading.unload_reload.enabled = true",
                      "'unload-reload'");
 
@@ -226,6 +266,8 @@ void TriaxialProtocol::validate(const std::string& where) const {
   require(std::isfinite(numerics.neighbor_skin_fraction) && numerics.neighbor_skin_fraction >= 0.05 &&
               numerics.neighbor_skin_fraction <= 2.0,
           p + "numerics.neighbor_skin_fraction", "must be in [0.05, 2]", numerics.neighbor_skin_fraction);
+  require(numerics.neighbor_max_per_atom >= 20 && numerics.neighbor_max_per_atom <= 100000,
+          p + "numerics.neighbor_max_per_atom", "must be in [20, 100000]", numerics.neighbor_max_per_atom);
 
   for (std::size_t i = 0; i < deck.fragments.size(); ++i) {
     const auto& hooks = deck_hooks();
@@ -243,6 +285,8 @@ json TriaxialProtocol::to_json() const {
   json fragments = json::array();
   for (const auto& f : deck.fragments) fragments.push_back({{"hook", f.hook}, {"text", f.text}});
   auto opt = [](const std::optional<double>& v) { return v ? json(*v) : json(nullptr); };
+  json cycles = json::array();
+  for (const auto& c : loading.unload_reload.cycles) cycles.push_back({{"at_strain", c.at_strain}, {"amplitude", c.amplitude}});
   return {
       {"particles",
        {{"count", particles.count},
@@ -290,13 +334,19 @@ json TriaxialProtocol::to_json() const {
       {"loading",
        {{"confining_pressure_Pa", loading.confining_pressure_Pa},
         {"strain_rate_per_s", loading.strain_rate_per_s},
+        {"rate_rule", to_string(loading.rate_rule)},
+        {"reference_height_m", loading.reference_height_m},
+        {"fast_rate_factor", loading.fast_rate_factor},
+        {"fast_after_strain", loading.fast_after_strain},
         {"final_strain", loading.final_strain},
         {"ramp_strain", loading.ramp_strain},
         {"sample_strain", loading.sample_strain},
         {"unload_reload",
          {{"enabled", loading.unload_reload.enabled},
           {"at_strain", loading.unload_reload.at_strain},
-          {"amplitude", loading.unload_reload.amplitude}}}}},
+          {"amplitude", loading.unload_reload.amplitude},
+          {"cycles", cycles}}},
+        {"stop_after", loading.stop_after}}},
       {"analysis",
        {{"estimator", to_string(analysis.estimator)},
         {"small_strain_window", analysis.small_strain_window},
@@ -306,7 +356,8 @@ json TriaxialProtocol::to_json() const {
       {"numerics",
        {{"timestep_s", opt(numerics.timestep_s)},
         {"timestep_fraction", numerics.timestep_fraction},
-        {"neighbor_skin_fraction", numerics.neighbor_skin_fraction}}},
+        {"neighbor_skin_fraction", numerics.neighbor_skin_fraction},
+        {"neighbor_max_per_atom", numerics.neighbor_max_per_atom}}},
       {"deck", {{"template_path", deck.template_path}, {"fragments", fragments}}},
   };
 }
@@ -381,14 +432,37 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
   r.object("loading", [&](detail::ObjectReader& s) {
     s.read("confining_pressure_Pa", p.loading.confining_pressure_Pa);
     s.read("strain_rate_per_s", p.loading.strain_rate_per_s);
+    std::string rule = to_string(p.loading.rate_rule);
+    s.read("rate_rule", rule);
+    p.loading.rate_rule = parse_rate_rule(rule, s.path("rate_rule"));
+    s.read("reference_height_m", p.loading.reference_height_m);
+    s.read("fast_rate_factor", p.loading.fast_rate_factor);
+    s.read("fast_after_strain", p.loading.fast_after_strain);
     s.read("final_strain", p.loading.final_strain);
     s.read("ramp_strain", p.loading.ramp_strain);
     s.read("sample_strain", p.loading.sample_strain);
     s.object("unload_reload", [&](detail::ObjectReader& u) {
-      u.read("enabled", p.loading.unload_reload.enabled);
-      u.read("at_strain", p.loading.unload_reload.at_strain);
-      u.read("amplitude", p.loading.unload_reload.amplitude);
+      auto& ur = p.loading.unload_reload;
+      u.read("enabled", ur.enabled);
+      u.read("at_strain", ur.at_strain);
+      u.read("amplitude", ur.amplitude);
+      const bool enabled_given = u.has("enabled");
+      if (const json* list = u.find("cycles")) {
+        if (!list->is_array()) throw InputError(u.path("cycles"), "must be an array of {at_strain, amplitude}", list->dump());
+        ur.cycles.clear();
+        for (std::size_t i = 0; i < list->size(); ++i) {
+          UnloadReloadCycle c;
+          detail::ObjectReader e((*list)[i], u.path("cycles") + "[" + std::to_string(i) + "]");
+          e.read("at_strain", c.at_strain);
+          e.read("amplitude", c.amplitude);
+          e.finish();
+          ur.cycles.push_back(c);
+        }
+        // A list of cycles switches them on unless "enabled" says otherwise.
+        if (!enabled_given && !ur.cycles.empty()) ur.enabled = true;
+      }
     });
+    s.read("stop_after", p.loading.stop_after);
   });
   r.object("analysis", [&](detail::ObjectReader& s) {
     std::string estimator = to_string(p.analysis.estimator);
@@ -403,6 +477,7 @@ TriaxialProtocol TriaxialProtocol::from_json(const json& j, const std::string& w
     s.read("timestep_s", p.numerics.timestep_s);
     s.read("timestep_fraction", p.numerics.timestep_fraction);
     s.read("neighbor_skin_fraction", p.numerics.neighbor_skin_fraction);
+    s.read("neighbor_max_per_atom", p.numerics.neighbor_max_per_atom);
   });
   r.object("deck", [&](detail::ObjectReader& s) {
     s.read("template_path", p.deck.template_path);

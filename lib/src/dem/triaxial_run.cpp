@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "granevo/dem/deck.hpp"
@@ -74,6 +75,13 @@ private:
 
 std::string fmt(double v) { return deck_number(v); }
 
+// Where a branch of the loading path starts: samples after `step` belong to it.
+struct PhaseMark {
+  long long step = 0;
+  int phase = 0;
+  int cycle = 0;
+};
+
 // One packing attempt and, if it is clean, the compression test on it.
 class Test {
 public:
@@ -107,6 +115,10 @@ public:
     }
     e_.command("echo none");
     grow();
+    // The spheres of a clump touch but do not overlap: the clumps' solid volume is the sum of
+    // the sphere volumes (exact for the size classes LIGGGHTS actually drew).
+    solid_volume_ = 0.0;
+    for (double r : e_.atom_radii()) solid_volume_ += 4.0 / 3.0 * M_PI * r * r * r;
     consolidate();
     check_overlaps();
     e_.command("echo log");
@@ -121,8 +133,18 @@ public:
     stage("finish");
   }
 
-  const std::vector<long long>& phase_steps() const { return phase_steps_; }
+  // loading.stop_after = "packing": the consolidated packing is the result (no shear and
+  // finish stages; the deck's finish hook does not run).
+  void finish_packing() {
+    e_.command("echo log");
+    StageClock clock(result_.stages, "output", steps_);
+    e_.command("write_dump all custom/vtk " + result_.run_dir + "/packing.vtk id" +
+               (particle_.is_sphere() ? "" : " id_multisphere") + " type x y z vx vy vz radius");
+  }
+
+  const std::vector<PhaseMark>& phase_marks() const { return phase_marks_; }
   double z0() const { return z0_; }
+  double solid_volume_m3() const { return solid_volume_; }
   double h0() const { return h0_; }
   double a0() const { return a0_; }
   int sample_steps() const { return sample_steps_; }
@@ -218,14 +240,14 @@ private:
   void update_servos(bool top) {
     for (int i = 0; i < n_; ++i) {
       const double target = p0_ * area_[i];
-      const double kp = servo_gain_scale_ * servo_admittance(p_, area_[i]) * target / lateral_vmax_;
+      const double kp = servo_gain_scale_ * wall_gain_[i] * servo_admittance(p_, area_[i]) * target / lateral_vmax_;
       const std::string id = "side" + std::to_string(i);
       e_.command("fix_modify " + id + " servo/target_val " + fmt(target));
       e_.command("fix_modify " + id + " servo/ctrlParam " + fmt(kp) + " 0 0");
     }
     if (top) {
       const double target = p0_ * section_;
-      const double kp = servo_gain_scale_ * servo_admittance(p_, section_) * target / top_vmax_;
+      const double kp = servo_gain_scale_ * wall_gain_[n_] * servo_admittance(p_, section_) * target / top_vmax_;
       e_.command("fix_modify top servo/target_val " + fmt(target));
       e_.command("fix_modify top servo/ctrlParam " + fmt(kp) + " 0 0");
     }
@@ -314,8 +336,12 @@ private:
       update_compaction(mean_stress());
     }
     update_servos(true);
-    int disagree = 0, stalled = 0;
+    int disagree = 0, stalled = 0, static_checks = 0;
     double worst_before = 1e300;
+    const double tol = p_.consolidation.stress_tolerance;
+    // A static sample that has not consolidated after this many servo updates (8000 steps by
+    // default, 3-4x what a normal consolidation needs after the handover) is regenerated.
+    const int static_limit = std::max(10, static_cast<int>(8000 / update));
     while (true) {
       run(update);
       used += update;
@@ -324,23 +350,25 @@ private:
       top = top_stress() / p0_ - 1.0;
       bottom = bottom_stress() / p0_ - 1.0;
       speed = rms_speed();
-      const double tol = p_.consolidation.stress_tolerance;
       const bool ok = std::abs(lat) < tol && std::abs(top) < tol && std::abs(bottom) < tol &&
                       speed < p_.consolidation.speed_tolerance_m_per_s;
       held = ok ? held + 1 : 0;
       // A static sample carries the same axial force at both platens. This LIGGGHTS build
       // occasionally stops counting some contacts in the top servo platen's force (seen after
       // violent compaction); such a packing is regenerated, never measured.
-      const bool still = speed < p_.consolidation.speed_tolerance_m_per_s && std::abs(lat) < tol;
-      disagree = still && std::abs(top_stress() - bottom_stress()) > 0.05 * p0_ ? disagree + 1 : 0;
+      const bool still = speed < p_.consolidation.speed_tolerance_m_per_s;
+      disagree = still && std::abs(lat) < tol && std::abs(top_stress() - bottom_stress()) > 0.05 * p0_ ? disagree + 1 : 0;
       if (disagree >= 5)
         throw RejectedPacking{"platen forces disagree in a static sample (top " + fmt(std::round(top_stress())) +
                               " Pa, bottom " + fmt(std::round(bottom_stress())) + " Pa): LIGGGHTS lost contacts of the top platen"};
+      // A wall servo oscillating in place (its force alternating step to step about the
+      // target, sampled here at random phase) shows as errors of changing sign in a still
+      // sample: halve that wall's gain (to 1/16).
+      damp_oscillating_walls(still);
       // A static sample whose wall stresses stop approaching the target will not get there
       // (a wall servo that lost track, seen on very small samples): make a new packing.
       const double worst = std::max({std::abs(lat), std::abs(top), std::abs(bottom)});
-      const bool stuck = speed < p_.consolidation.speed_tolerance_m_per_s && worst > tol &&
-                         std::abs(worst - worst_before) < 0.1 * tol;
+      const bool stuck = still && worst > tol && std::abs(worst - worst_before) < 0.1 * tol;
       stalled = stuck ? stalled + 1 : 0;
       worst_before = worst;
       // The admittance assumes the linear contact's stiffness and damping; stiffer contacts
@@ -355,20 +383,26 @@ private:
         throw RejectedPacking{"consolidation stalled in a static sample " + fmt(worst) +
                               " from the target stress (lateral " + fmt(lat) + ", top " + fmt(top) + ", bottom " +
                               fmt(bottom) + ")"};
+      static_checks = still && !ok ? static_checks + 1 : 0;
       update_servos(true);
-      progress("consolidate", 0, std::min(0.99, static_cast<double>(used) / max_steps),
-               "lateral " + fmt(std::round(lateral_stress())) + " Pa, axial " + fmt(std::round(top_stress())) +
-                   " Pa, rms speed " + fmt(speed) + " m/s");
+      if (options_.on_progress) {
+        const auto [lo, hi] = plate_range();
+        progress("consolidate", 0, std::min(0.99, static_cast<double>(used) / max_steps),
+                 "lateral " + fmt(std::round(lateral_stress())) + " Pa (plates " + fmt(std::round(1000 * lo) / 1000) + "-" +
+                     fmt(std::round(1000 * hi) / 1000) + " of the target), axial " + fmt(std::round(top_stress())) +
+                     " Pa, rms speed " + fmt(speed) + " m/s");
+      }
       if (held >= p_.consolidation.hold_checks) break;
-      if (used >= max_steps) {
+      if (static_checks >= static_limit || used >= max_steps) {
         e_.command("write_dump all custom/vtk " + result_.run_dir + "/failed_packing.vtk id type x y z vx vy vz radius");
-        double lo = 1e300, hi = -1e300;
-        for (int i = 0; i < n_; ++i) lo = std::min(lo, force_[i] / area_[i]), hi = std::max(hi, force_[i] / area_[i]);
-        throw RunFailure{"the confining stress was not reached within consolidation.max_time_s = " +
-                         fmt(p_.consolidation.max_time_s) + " s: lateral stress error " + fmt(lat) +
-                         " (plates from " + fmt(lo / p0_) + " to " + fmt(hi / p0_) + " of the target), axial " +
-                         fmt(top) + ", bottom " + fmt(bottom) + ", rms speed " + fmt(speed) +
-                         " m/s (top platen at z = " + fmt(z_top_) + " m; particles in failed_packing.vtk)"};
+        const auto [lo, hi] = plate_range();
+        const std::string why = static_checks >= static_limit
+                                    ? "static for " + std::to_string(static_checks * update) + " steps"
+                                    : "within consolidation.max_time_s = " + fmt(p_.consolidation.max_time_s) + " s";
+        throw RejectedPacking{"the confining stress was not reached (" + why + "): lateral stress error " + fmt(lat) +
+                              " (plates from " + fmt(lo) + " to " + fmt(hi) + " of the target), axial " + fmt(top) +
+                              ", bottom " + fmt(bottom) + ", rms speed " + fmt(speed) + " m/s (top platen at z = " +
+                              fmt(z_top_) + " m; particles in failed_packing.vtk)"};
       }
     }
     result_.confining_pressure_measured_Pa = lateral_stress();
@@ -379,9 +413,37 @@ private:
           std::max(result_.consolidation_stress_error, std::abs(force_[i] / (p0_ * area_[i]) - 1.0));
     result_.rms_speed_m_per_s = speed;
     result_.kinetic_energy_J = *e_.compute_scalar("ke");
-    result_.packing_fraction = cell_.solid_volume_m3 / (section_ * height_);
+    result_.packing_fraction = solid_volume_ / (section_ * height_);
     result_.sample_height_m = height_;
     result_.sample_diameter_m = 2.0 * mean_apothem();
+  }
+
+  // The lowest and highest plate stress / target.
+  std::pair<double, double> plate_range() const {
+    double lo = 1e300, hi = -1e300;
+    for (int i = 0; i < n_; ++i) lo = std::min(lo, force_[i] / area_[i] / p0_), hi = std::max(hi, force_[i] / area_[i] / p0_);
+    return {lo, hi};
+  }
+
+  void damp_oscillating_walls(bool still) {
+    const double tol = p_.consolidation.stress_tolerance;
+    for (int i = 0; i <= n_; ++i) {
+      const double err = i < n_ ? force_[i] / (p0_ * area_[i]) - 1.0 : top_stress() / p0_ - 1.0;
+      auto& signs = error_signs_[i];
+      if (!still || std::abs(err) < tol) {
+        signs.clear();
+        continue;
+      }
+      signs.push_back(err > 0 ? 1 : -1);
+      if (signs.size() > 6) signs.erase(signs.begin());
+      int flips = 0;
+      for (std::size_t k = 1; k < signs.size(); ++k) flips += signs[k] != signs[k - 1];
+      if (signs.size() == 6 && flips >= 3 && wall_gain_[i] > 1.0 / 16) {
+        wall_gain_[i] *= 0.5;
+        signs.clear();
+        result_.oscillating_walls += 1;
+      }
+    }
   }
 
   void check_overlaps() {
@@ -432,7 +494,10 @@ private:
   void shear() {
     StageClock clock(result_.stages, "shear", steps_);
     read_walls();
-    sample_steps_ = static_cast<int>(std::max(1LL, std::llround(p_.loading.sample_strain / p_.loading.strain_rate_per_s / dt_)));
+    // The sample interval: sample_strain at the base platen speed (the rate rule).
+    const double v_nominal = p_.platen_speed_m_per_s(height_);
+    sample_steps_ = static_cast<int>(std::max(1LL, std::llround(p_.loading.sample_strain * height_ / v_nominal / dt_)));
+    e_.command("variable granevo_sample_steps equal " + std::to_string(sample_steps_));
     // Align the time-averaged samples with the start of the compression.
     const long long now = std::llround(*e_.variable("granevo_step"));
     if (now % sample_steps_) {
@@ -443,38 +508,75 @@ private:
     h0_ = height_;
     a0_ = section_;
     start_step_ = std::llround(*e_.variable("granevo_step"));
-    phase_steps_ = {start_step_};
+    phase_marks_ = {{start_step_, static_cast<int>(LoadPhase::Loading), 0}};
     e_.command("echo log");
     stage("shear");
     e_.command("echo none");
 
-    const double v = p_.loading.strain_rate_per_s * h0_;
+    // v: the base platen speed (loading, and every unload-reload cycle); v_load: the loading
+    // speed now (fast_rate_factor x v beyond fast_after_strain).
+    const double v = p_.platen_speed_m_per_s(h0_);
+    result_.platen_speed_m_per_s = v;
+    result_.inertial_number = p_.inertial_number(h0_);
+    double v_load = v;
+    const double fast = p_.loading.fast_rate_factor;
     const double final_strain = p_.loading.final_strain;
-    const auto& ur = p_.loading.unload_reload;
+    const std::vector<UnloadReloadCycle> cycles = p_.loading.unload_reload.schedule();
     const double ramp_strain = p_.loading.ramp_strain;
     ramp(0.0, v, ramp_strain);
     set_top_velocity(v);
-    bool cycled = !ur.enabled;
+    std::size_t next_cycle = 0;
     bool first = true;
+    const auto mark = [&](LoadPhase phase, int cycle) {
+      phase_marks_.push_back({start_step_ + steps_since_start(), static_cast<int>(phase), cycle});
+    };
+    const auto per_step = [&](double speed) { return speed * dt_ / h0_; };
+    // Runs at platen speed `speed` (signed) until the strain reaches `target` (to half a step).
+    const auto run_to = [&](double target, double speed) {
+      const double direction = speed > 0 ? 1.0 : -1.0;
+      bool init = true;
+      while (direction * (target - strain()) > 0.5 * per_step(std::abs(speed))) {
+        const long long left = std::llround(direction * (target - strain()) / per_step(std::abs(speed)));
+        advance(std::clamp<long long>(left, 1, p_.servo.update_steps), std::exchange(init, false));
+      }
+    };
     while (strain() < final_strain) {
-      if (!cycled && strain() >= ur.at_strain) {
-        // Unload by `amplitude` (ramps included), then reload past the cycle's peak.
+      if (next_cycle < cycles.size()) {
+        // The platen slows down over `span` so that it reverses at the cycle's strain.
+        const UnloadReloadCycle& ur = cycles[next_cycle];
         const double span = std::min(ramp_strain, 0.25 * ur.amplitude);
-        ramp(v, 0.0, span);
-        const double peak = strain();
-        phase_steps_.push_back(start_step_ + steps_since_start());  // unloading starts
-        ramp(0.0, -v, span);
-        set_top_velocity(-v);
+        const double slow_down_at = ur.at_strain - span;
+        if (strain() + p_.servo.update_steps * per_step(v_load) >= slow_down_at) {
+          // Unload by `amplitude` (ramps included), then reload to the reversal strain.
+          const int k = static_cast<int>(next_cycle);
+          run_to(slow_down_at, v_load);
+          ramp(v_load, 0.0, span);
+          const double peak = strain();
+          mark(LoadPhase::Unloading, k);
+          ramp(0.0, -v, span);
+          set_top_velocity(-v);
+          run_to(peak - ur.amplitude + span, -v);
+          ramp(-v, 0.0, span);
+          mark(LoadPhase::Reloading, k);
+          ramp(0.0, v, span);
+          set_top_velocity(v);
+          run_to(peak, v);
+          mark(LoadPhase::Loading, k + 1);
+          if (v_load > v) {
+            ramp(v, v_load, ramp_strain);
+            set_top_velocity(v_load);
+          }
+          ++next_cycle;
+          first = true;
+          continue;
+        }
+      }
+      if (fast > 1.0 && v_load == v && strain() >= p_.loading.fast_after_strain) {
+        // Beyond the small-strain window: faster (ramped like the start).
+        v_load = fast * v;
+        ramp(v, v_load, ramp_strain);
+        set_top_velocity(v_load);
         first = true;
-        while (strain() > peak - ur.amplitude + span) advance(p_.servo.update_steps, std::exchange(first, false));
-        ramp(-v, 0.0, span);
-        phase_steps_.push_back(start_step_ + steps_since_start());  // reloading starts
-        ramp(0.0, v, span);
-        set_top_velocity(v);
-        first = true;
-        while (strain() < peak) advance(p_.servo.update_steps, std::exchange(first, false));
-        phase_steps_.push_back(start_step_ + steps_since_start());  // back on the loading path
-        cycled = true;
         continue;
       }
       advance(p_.servo.update_steps, std::exchange(first, false));
@@ -499,10 +601,16 @@ private:
   double dt_ = 0, p0_ = 0, total_mass_ = 0, lateral_vmax_ = 0, top_vmax_ = 0;
   // Multiplies the servo admittance; halved when a static sample stops approaching its target.
   double servo_gain_scale_ = 1.0;
+  // Per wall (plates, then the top platen): a further factor, halved for a wall whose force
+  // alternates about its target (a servo oscillating in place), and the signs of its last
+  // errors.
+  std::vector<double> wall_gain_ = std::vector<double>(n_ + 1, 1.0);
+  std::vector<std::vector<int>> error_signs_ = std::vector<std::vector<int>>(n_ + 1);
   long long steps_ = 0, start_step_ = 0;
   double z0_ = 0, h0_ = 0, a0_ = 0;
+  double solid_volume_ = 0;  // of all clumps, from the grown radii
   int sample_steps_ = 1;
-  std::vector<long long> phase_steps_;
+  std::vector<PhaseMark> phase_marks_;
 };
 
 // Reads the time-averaged compression samples the deck's fix ave/time wrote.
@@ -511,18 +619,19 @@ struct ShearSamples {
   double mean_kinetic_energy_J = 0.0;
 };
 
-ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, double z0, double h0, double a0,
-                                double stress0, double lateral0, const std::vector<long long>& phase_steps) {
+ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, double solid_volume, double z0, double h0,
+                                double a0, double stress0, double lateral0, const std::vector<PhaseMark>& marks) {
   std::ifstream in(file);
   if (!in) throw RunFailure{"the deck wrote no compression samples (" + file.string() + ")"};
   ShearSamples samples;
   StressStrainCurve& c = samples.curve;
   double ke_sum = 0, mismatch = 0, force_sum = 0;
-  auto push = [&](double eps, double sa, double sl, double ev, double phi, int phase) {
+  auto push = [&](double eps, double sa, double sl, double ev, double phi, const PhaseMark& m) {
     c.axial_strain.push_back(eps), c.axial_stress_Pa.push_back(sa), c.lateral_stress_Pa.push_back(sl);
-    c.volumetric_strain.push_back(ev), c.packing_fraction.push_back(phi), c.phase.push_back(phase);
+    c.volumetric_strain.push_back(ev), c.packing_fraction.push_back(phi), c.phase.push_back(m.phase);
+    c.cycle.push_back(m.cycle);
   };
-  push(0.0, stress0, lateral0, 0.0, cell.solid_volume_m3 / (a0 * h0), static_cast<int>(LoadPhase::Loading));
+  push(0.0, stress0, lateral0, 0.0, solid_volume / (a0 * h0), marks.front());
   const int n = cell.plates;
   std::string line;
   std::vector<double> r(n);
@@ -553,14 +662,13 @@ ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, do
     const auto sides = polygon_sides(r);
     double section = 0, lateral_area = 0;
     for (int i = 0; i < n; ++i) section += 0.5 * r[i] * sides[i], lateral_area += sides[i] * height;
-    int phase = static_cast<int>(LoadPhase::Loading);
-    if (phase_steps.size() >= 4) {
-      if (step > phase_steps[1] && step <= phase_steps[2]) phase = static_cast<int>(LoadPhase::Unloading);
-      else if (step > phase_steps[2] && step <= phase_steps[3]) phase = static_cast<int>(LoadPhase::Reloading);
-    }
+    // The branch of a sample is the last one that started before the end of its interval.
+    const PhaseMark* m = &marks.front();
+    for (const auto& mk : marks)
+      if (step > mk.step) m = &mk;
     const double volume = section * height;
     push((z0 - ztop) / h0, 0.5 * (ftop - fbottom) / a0, lateral_force / lateral_area, 1.0 - volume / (a0 * h0),
-         cell.solid_volume_m3 / volume, phase);
+         solid_volume / volume, *m);
   }
   if (c.size() < 3) throw RunFailure{"too few compression samples in " + file.string()};
   // Quasi-static compression: both platens carry the same force (to the stress waves).
@@ -624,26 +732,36 @@ TriaxialResult run_in_process(const Particle& particle, const TriaxialProtocol& 
         }
         continue;
       }
+      if (protocol.loading.packing_only()) {
+        test.finish_packing();
+        result.steps += test.steps();
+        break;
+      }
       test.compress();
       result.steps += test.steps();
       engine.reset();
       const double stress0 = result.axial_stress_consolidated_Pa;
-      ShearSamples samples = read_shear_samples(run_dir / "shear_samples.txt", cell, test.z0(), test.h0(),
+      ShearSamples samples = read_shear_samples(run_dir / "shear_samples.txt", cell, test.solid_volume_m3(), test.z0(), test.h0(),
                                                 test.a0(), stress0, result.confining_pressure_measured_Pa,
-                                                test.phase_steps());
+                                                test.phase_marks());
       result.curve = std::move(samples.curve);
       result.mean_shear_kinetic_energy_J = samples.mean_kinetic_energy_J;
       break;
     }
-    result.moduli = analyse_moduli(result.curve, protocol.analysis);
-    result.figures = curve_figures(result.curve, protocol.loading.confining_pressure_Pa);
-    result.youngs_modulus_Pa = modulus_of(result.moduli, protocol.analysis.estimator, protocol.analysis);
-    result.secant_0_25_Pa = secant_modulus(result.curve, 0.0025);
-    result.secant_0_5_Pa = secant_modulus(result.curve, 0.005);
-    if (std::isfinite(result.youngs_modulus_Pa)) {
+    if (protocol.loading.packing_only()) {
+      // No curve: every curve figure is undefined (null in result.json).
+      constexpr double none = std::numeric_limits<double>::quiet_NaN();
+      result.figures = {none, none, none, none, none, none, none};
       result.status = "ok";
+      result.message = "packing only (loading.stop_after = packing): no compression";
     } else {
-      result.message = "the " + result.estimator + " modulus could not be computed from the curve";
+      result.moduli = analyse_moduli(result.curve, protocol.analysis);
+      result.figures = curve_figures(result.curve, protocol.loading.confining_pressure_Pa);
+      result.youngs_modulus_Pa = modulus_of(result.moduli, protocol.analysis.estimator, protocol.analysis);
+      result.secant_0_25_Pa = secant_modulus(result.curve, 0.0025);
+      result.secant_0_5_Pa = secant_modulus(result.curve, 0.005);
+      if (std::isfinite(result.youngs_modulus_Pa)) result.status = "ok";
+      else result.message = "the " + result.estimator + " modulus could not be computed from the curve";
     }
   } catch (const RunFailure& f) {
     result.status = "failed";

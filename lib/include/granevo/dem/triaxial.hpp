@@ -54,17 +54,26 @@ struct TriaxialResult {
   double sample_diameter_m = kUnset;                ///< 2 x mean apothem of the plate polygon
   double max_overlap_ratio = kUnset;                ///< largest grain-grain overlap / R after packing
   double servo_gain_scale = 1.0;                    ///< < 1 where consolidation had to lower the servo gain
+  int oscillating_walls = 0;                        ///< times consolidation halved one wall's gain (its force alternated about the target)
   double kinetic_energy_J = kUnset;                 ///< at the start of the compression
   double rms_speed_m_per_s = kUnset;                ///< sqrt(2 KE / M) then
   double mean_shear_kinetic_energy_J = kUnset;
-  double inertial_number = 0.0;                  ///< strain rate x d x sqrt(rho / p)
+  double inertial_number = 0.0;                  ///< (base platen speed / H0) x d x sqrt(rho / p)
+  double platen_speed_m_per_s = kUnset;          ///< the base platen speed (loading.rate_rule)
   int clumps = 0;
   int spheres = 0;
   double timestep_s = 0.0;
 
   std::vector<StageCost> stages;
+  /// CPU time of the evaluation. Isolated: the worker's CPU for this job, its process start,
+  /// library load and MPI start-up included when this job started the worker.
   double core_seconds = 0.0;
+  /// Wall time of the evaluation as the caller sees it (isolated: worker start, job and
+  /// result transfer included).
   double wall_seconds = 0.0;
+  double worker_start_core_seconds = 0.0;  ///< the part of core_seconds that started the worker (0 when reused)
+  bool worker_reused = false;              ///< isolated: ran in a worker that had run jobs before
+  int worker_run = 0;                      ///< isolated: this job's number in its worker (1 = it started it)
   double run_wall_seconds = 0.0;   ///< wall time inside LIGGGHTS' run commands (set-ups included)
   double run_core_seconds = 0.0;   ///< CPU time inside them: core_seconds - this is granevo's own work
   long long steps = 0;
@@ -92,6 +101,12 @@ struct RunOptions {
   /// The worker executable; empty: $GRANEVO_DEM_WORKER, next to the running program, the
   /// install location, or the build tree.
   std::filesystem::path worker;
+  /// Isolated only. true: run in the calling thread's long-lived worker (started on first
+  /// use, replaced when it dies or times out, recycled after worker_max_runs jobs or above
+  /// worker_max_resident_bytes); false: start one worker process per evaluation.
+  bool reuse_worker = true;
+  int worker_max_runs = 50;
+  double worker_max_resident_bytes = 1e9;
 };
 
 /// Runs one triaxial test (packing seed `seed`). Invalid input that can be seen before
@@ -141,7 +156,7 @@ struct ModulusEstimate {
                                                const ReplicateOptions& options);
 
 /// Writes the curve as CSV: axial_strain, axial_stress_Pa, lateral_stress_Pa,
-/// volumetric_strain, packing_fraction, phase.
+/// volumetric_strain, packing_fraction, phase, cycle.
 void write_curve_csv(const StressStrainCurve& curve, const std::filesystem::path& path);
 
 }  // namespace granevo::dem
