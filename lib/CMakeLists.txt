@@ -20,7 +20,7 @@ function(granevo_add_module name)
 endfunction()
 
 # Dependency order: a module may use only those above it.
-foreach(module geometry io opt dem campaign calibration)
+foreach(module geometry io opt dem runs campaign calibration)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/${module}/CMakeLists.txt)
     add_subdirectory(src/${module})
   endif()

@@ -35,7 +35,7 @@ function(granevo_add_tests name)
   endforeach()
 endfunction()
 
-foreach(module geometry io opt dem campaign calibration driver packaging)
+foreach(module geometry io opt dem runs campaign calibration driver packaging)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

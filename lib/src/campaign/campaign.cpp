@@ -20,7 +20,7 @@
 #include "granevo/io/cluster_io.hpp"
 #include "granevo/io/files.hpp"
 #include "granevo/opt/optimizer.hpp"
-#include "granevo/splitmix.hpp"
+#include "granevo/seeds.hpp"
 
 namespace granevo::campaign {
 
@@ -42,11 +42,7 @@ std::string replicate_id(long generation, int candidate, int replicate) {
 }
 
 std::uint64_t replicate_seed(const CampaignConfig& c, long generation, int candidate, int replicate) {
-  // LIGGGHTS wants seeds that are large primes or at least > 10000; keep them in [1e4, 2^31).
-  std::uint64_t h = splitmix64(c.seed * 1000003ULL + static_cast<std::uint64_t>(replicate));
-  if (!c.fitness.common_random_numbers)
-    h = splitmix64(h ^ splitmix64(static_cast<std::uint64_t>(generation) * 7919ULL + static_cast<std::uint64_t>(candidate)));
-  return 10007 + h % 2000000000ULL;
+  return seeds::campaign_replicate(c.seed, generation, candidate, replicate, c.fitness.common_random_numbers);
 }
 
 double sphere_radius_for(const CampaignConfig& c) {

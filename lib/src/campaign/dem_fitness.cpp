@@ -6,6 +6,7 @@
 #ifdef GRANEVO_CAMPAIGN_WITH_DEM
 #include "granevo/dem/triaxial.hpp"
 #include "granevo/geometry/cluster.hpp"
+#include "granevo/runs/triaxial_job.hpp"
 #endif
 
 namespace granevo::campaign {
@@ -25,11 +26,8 @@ public:
     try {
       const auto bp = geometry::Blueprint::from_angles(task.x);
       const dem::Particle particle(geometry::build_cluster(bp, protocol_.particles.sphere_radius_m));
-      dem::RunOptions options;
-      options.run_dir = runs_dir_ / task.id;
-      options.isolated = true;
-      options.timeout_s = timeout_s_;
-      const dem::TriaxialResult result = dem::run_triaxial(particle, protocol_, task.seed, options);
+      // The run service's one triaxial job (an isolated LIGGGHTS worker), like every DEM run.
+      const dem::TriaxialResult result = runs::execute({particle, protocol_, task.seed, runs_dir_ / task.id, timeout_s_, {}, true});
       r.ok = result.ok() && std::isfinite(result.youngs_modulus_Pa);
       r.value = result.youngs_modulus_Pa;
       r.message = result.ok() && !r.ok ? "the modulus estimator gave no finite value" : result.message;

@@ -61,9 +61,44 @@ TaskResult CallableFitness::evaluate(const Task& task) const {
   return r;
 }
 
-void SerialEvaluator::evaluate(const std::vector<Task>& tasks, const Fitness& fitness,
-                               const std::function<void(const TaskResult&)>& on_result) {
-  for (const auto& task : tasks) on_result(fitness.evaluate(task));
+runs::Job task_job(const Task& task) {
+  runs::Job j;
+  j.id = task.id;
+  j.label = task.id;
+  j.spec = to_json(task);
+  return j;
+}
+
+runs::JobResult FitnessExecutor::execute(const runs::Job& job) const {
+  const TaskResult r = fitness_.evaluate(task_from_json(job.spec));
+  runs::JobResult out;
+  out.id = job.id;
+  out.ok = r.ok;
+  out.message = r.message;
+  out.core_seconds = r.core_seconds;
+  out.wall_seconds = r.wall_seconds;
+  out.value = to_json(r);
+  return out;
+}
+
+TaskResult task_result_of(const runs::JobResult& result) {
+  if (result.value.is_object() && result.value.contains("ok")) return task_result_from_json(result.value);
+  TaskResult r;  // the job threw or could not be read: no TaskResult came back
+  r.id = result.id;
+  r.ok = false;
+  r.message = result.message.empty() ? "the evaluation returned nothing" : result.message;
+  r.core_seconds = result.core_seconds;
+  r.wall_seconds = result.wall_seconds;
+  return r;
+}
+
+void SchedulerEvaluator::evaluate(const std::vector<Task>& tasks, const Fitness& fitness,
+                                  const std::function<void(const TaskResult&)>& on_result) {
+  std::vector<runs::Job> jobs;
+  jobs.reserve(tasks.size());
+  for (const auto& t : tasks) jobs.push_back(task_job(t));
+  const FitnessExecutor executor(fitness);
+  scheduler_.run(jobs, executor, [&](std::size_t, runs::JobResult r) { on_result(task_result_of(r)); });
 }
 
 }  // namespace granevo::campaign

@@ -9,7 +9,7 @@
 #include "granevo/geometry/descriptors.hpp"
 #include "granevo/geometry/rigid_body.hpp"
 #include "granevo/geometry/shapes.hpp"
-#include "granevo/splitmix.hpp"
+#include "granevo/seeds.hpp"
 
 namespace granevo::dem {
 
@@ -129,27 +129,9 @@ CellDesign design_cell(const TriaxialProtocol& p, const Particle& particle, doub
 // ---------------------------------------------------------------------------------------------
 // Seeds and servo gains
 
-namespace {
-
-bool is_prime(std::uint32_t n) {
-  if (n < 2) return false;
-  for (std::uint32_t d = 2; static_cast<std::uint64_t>(d) * d <= n; ++d)
-    if (n % d == 0) return false;
-  return true;
-}
-
-std::uint32_t next_prime(std::uint32_t n) {
-  while (!is_prime(n)) ++n;
-  return n;
-}
-
-std::uint32_t prime_from(std::uint64_t h) { return next_prime(static_cast<std::uint32_t>(10007 + h % 2000000000ULL)); }
-
-}  // namespace
-
 DeckSeeds derive_seeds(std::uint64_t seed, int attempt) {
-  const std::uint64_t base = splitmix64(seed * 1000003ULL + static_cast<std::uint64_t>(attempt));
-  return {prime_from(splitmix64(base + 1)), prime_from(splitmix64(base + 2)), prime_from(splitmix64(base + 3))};
+  const auto s = seeds::deck(seed, attempt);  // granevo/seeds.hpp derives every seed
+  return {s[0], s[1], s[2]};
 }
 
 double servo_admittance(const TriaxialProtocol& p, double area) {
@@ -323,7 +305,7 @@ TemplateContext triaxial_context(const DeckInputs& in) {
     const Eigen::Matrix3d& I = body.inertia;
     t.add("templates", TemplateContext()
                            .set("id", "pts" + std::to_string(k + 1))
-                           .set("seed", static_cast<long long>(next_prime(in.seeds.templates + 1000u * static_cast<std::uint32_t>(k))))
+                           .set("seed", static_cast<long long>(seeds::next_prime(in.seeds.templates + 1000u * static_cast<std::uint32_t>(k))))
                            .set("nspheres", in.particle.spheres())
                            .set("spheres", vec_text(spheres))
                            .set("mass_kg", body.mass)

@@ -9,7 +9,7 @@
 #include "granevo/geometry/descriptors.hpp"
 #include "granevo/error.hpp"
 #include "granevo/io/files.hpp"
-#include "granevo/splitmix.hpp"
+#include "granevo/seeds.hpp"
 #include "triaxial_internal.hpp"
 
 namespace granevo::dem {
@@ -287,11 +287,7 @@ TriaxialResult run_triaxial(const Particle& particle, const TriaxialProtocol& pr
                           : detail::run_in_process(particle, protocol, seed, options);
 }
 
-std::vector<std::uint64_t> replicate_seeds(std::uint64_t base, int count) {
-  std::vector<std::uint64_t> seeds;
-  for (int i = 0; i < count; ++i) seeds.push_back(base + static_cast<std::uint64_t>(i));
-  return seeds;
-}
+std::vector<std::uint64_t> replicate_seeds(std::uint64_t base, int count) { return seeds::replicates(base, count); }
 
 json ModulusEstimate::to_json(bool with_curves) const {
   json runs_json = json::array();
@@ -311,7 +307,7 @@ ModulusEstimate evaluate_modulus(const Particle& particle, const TriaxialProtoco
   ModulusEstimate e;
   const std::uint64_t shape = shape_hash(particle);
   for (std::uint64_t s : seeds) {
-    const std::uint64_t seed = options.common_random_numbers ? s : splitmix64(s ^ shape);
+    const std::uint64_t seed = options.common_random_numbers ? s : seeds::for_shape(s, shape);
     RunOptions o = options.run;
     o.run_dir = options.run.run_dir / ("seed_" + std::to_string(seed));
     TriaxialResult r = run_triaxial(particle, protocol, seed, o);

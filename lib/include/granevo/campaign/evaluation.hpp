@@ -1,6 +1,7 @@
 #pragma once
 /// The unit of work of a campaign and the seam where serial or MPI evaluation plugs in
 /// (pagmo's batch evaluator): the optimiser never knows how or where a fitness is computed.
+/// Every evaluator runs on the run service's scheduler core (granevo/runs/scheduler.hpp).
 ///   SerialEvaluator serial;
 ///   serial.evaluate(tasks, fitness, [&](const TaskResult& r) { ledger.append(r); });
 #include <cstdint>
@@ -9,6 +10,8 @@
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
+
+#include "granevo/runs/scheduler.hpp"
 
 namespace granevo::campaign {
 
@@ -74,12 +77,40 @@ public:
   [[nodiscard]] virtual std::string name() const = 0;
 };
 
-/// Evaluates tasks one after another in this process.
-class SerialEvaluator : public BatchEvaluator {
+/// A fitness as a job executor of the run service: the job's spec is the task (to_json),
+/// its value the TaskResult.
+class FitnessExecutor : public runs::Executor {
 public:
+  explicit FitnessExecutor(const Fitness& fitness) : fitness_(fitness) {}
+  [[nodiscard]] runs::JobResult execute(const runs::Job& job) const override;
+
+private:
+  const Fitness& fitness_;
+};
+[[nodiscard]] runs::Job task_job(const Task& task);
+/// The TaskResult a FitnessExecutor job gave (a failed one with the job's message if none).
+[[nodiscard]] TaskResult task_result_of(const runs::JobResult& result);
+
+/// Evaluates tasks on any scheduler of the run service (serial, threads, MPI ranks).
+class SchedulerEvaluator : public BatchEvaluator {
+public:
+  explicit SchedulerEvaluator(runs::Scheduler& scheduler) : scheduler_(scheduler) {}
   void evaluate(const std::vector<Task>& tasks, const Fitness& fitness,
                 const std::function<void(const TaskResult&)>& on_result) override;
-  [[nodiscard]] std::string name() const override { return "serial"; }
+  [[nodiscard]] int concurrency() const override { return scheduler_.concurrency(); }
+  [[nodiscard]] std::string name() const override { return scheduler_.name(); }
+
+private:
+  runs::Scheduler& scheduler_;
+};
+
+/// Evaluates tasks one after another in this process.
+class SerialEvaluator : public SchedulerEvaluator {
+public:
+  SerialEvaluator() : SchedulerEvaluator(serial_) {}
+
+private:
+  runs::SerialScheduler serial_;
 };
 
 }  // namespace granevo::campaign

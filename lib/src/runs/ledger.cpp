@@ -1,4 +1,4 @@
-#include "granevo/campaign/ledger.hpp"
+#include "granevo/runs/ledger.hpp"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -9,7 +9,7 @@
 
 #include "granevo/io/files.hpp"
 
-namespace granevo::campaign {
+namespace granevo::runs {
 
 namespace fs = std::filesystem;
 
@@ -104,4 +104,4 @@ std::vector<nlohmann::json> read_ledger(const fs::path& path) {
   return records;
 }
 
-}  // namespace granevo::campaign
+}  // namespace granevo::runs
