@@ -5,6 +5,6 @@ granevo_add_module(calibration
 # The LIGGGHTS-backed simulator needs the DEM module (built with GRANEVO_WITH_LIGGGHTS).
 if(TARGET granevo_dem)
   target_sources(granevo_calibration PRIVATE liggghts_simulator.cpp)
-  target_link_libraries(granevo_calibration PUBLIC granevo::dem)
+  target_link_libraries(granevo_calibration PUBLIC granevo::dem granevo::runs)
   target_compile_definitions(granevo_calibration PUBLIC GRANEVO_CALIBRATION_WITH_DEM=1)
 endif()

@@ -47,15 +47,26 @@ ModelSpec CalibrationObjective::model_at_values(const std::vector<double>& value
 
 std::vector<double> CalibrationObjective::evaluate(const std::vector<std::vector<double>>& xs) {
   ++batches_;
+  // The whole batch (a CMA-ES generation, a grid) as one batch of runs: every rank stays
+  // busy; the same evaluations as one by one.
+  std::vector<ModelEvaluation> evaluations;
+  try {
+    std::vector<ModelSpec> models;
+    for (const auto& x : xs) models.push_back(model_at_values(space_.from_normalised(x)));
+    evaluations = evaluate_models(simulator_, dataset_, models, options_);
+  } catch (const std::exception&) {
+    evaluations.clear();  // evaluated one by one below, each failure with its own message
+  }
   std::vector<double> out;
-  for (const auto& x : xs) {
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    const auto& x = xs[i];
     CalibrationStep step;
     step.evaluation = static_cast<int>(history_.size()) + 1;
     step.batch = batches_;
     step.values = space_.from_normalised(x);
     ModelEvaluation ev;
     try {
-      ev = evaluate_model(simulator_, dataset_, model_at_values(step.values), options_);
+      ev = i < evaluations.size() ? std::move(evaluations[i]) : evaluate_model(simulator_, dataset_, model_at_values(step.values), options_);
     } catch (const std::exception& e) {
       ev.ok = false;
       ev.message = e.what();

@@ -12,7 +12,8 @@
 #include "granevo/dem/triaxial.hpp"
 #include "granevo/error.hpp"
 #include "granevo/io/data_paths.hpp"
-#include "granevo/splitmix.hpp"
+#include "granevo/runs/triaxial_job.hpp"
+#include "granevo/seeds.hpp"
 
 namespace granevo::calibration {
 
@@ -21,36 +22,10 @@ using nlohmann::json;
 
 namespace {
 
-std::uint64_t fnv1a(const std::string& s) {
-  std::uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ULL;
-  return h;
-}
-
-
 std::string hex(std::uint64_t v) {
   char buf[17];
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(v));
   return buf;
-}
-
-std::string particle_key(const dem::Particle& p) {
-  std::string s;
-  char buf[80];
-  std::snprintf(buf, sizeof buf, "r%.17g", p.cluster.sphere_radius);
-  s += buf;
-  for (const auto& c : p.cluster.centers) {
-    std::snprintf(buf, sizeof buf, ";%.17g,%.17g,%.17g", c.x(), c.y(), c.z());
-    s += buf;
-  }
-  return s;
-}
-
-// The engine seed of one replicate: the user's seed mixed with the experiment id, so that
-// experiments do not share packings (their seed noise is then independent, as the misfit
-// assumes) while every model sees the same packing seed per experiment (common random numbers).
-std::uint64_t engine_seed(const std::string& experiment_id, std::uint64_t seed) {
-  return splitmix64(seed ^ fnv1a(experiment_id)) % 4000000000ULL + 1;
 }
 
 Variables derived_variables(const dem::TriaxialProtocol& p, const dem::Particle& particle) {
@@ -105,11 +80,43 @@ void LiggghtsSimulatorOptions::validate() const {
     throw InputError("simulator.timeout_s", "must be >= 0 (0 = none)", to_message(timeout_s));
   if (!(strain_margin >= 0.0 && strain_margin <= 1.0))
     throw InputError("simulator.strain_margin", "must be in [0, 1]", to_message(strain_margin));
+  if (max_replacements < 0 || max_replacements > 10)
+    throw InputError("simulator.max_replacements", "must be in [0, 10]", std::to_string(max_replacements));
 }
 
 LiggghtsSimulator::LiggghtsSimulator(EffectLibrary library, LiggghtsSimulatorOptions options)
     : library_(std::move(library)), options_(std::move(options)) {
   options_.validate();
+  service_ = options_.service;
+  if (!service_) {
+    own_scheduler_ = std::make_unique<runs::ThreadScheduler>(options_.jobs);
+    runs::RunServiceOptions so;
+    so.reuse = options_.cache;
+    service_ = std::make_shared<runs::RunService>(*own_scheduler_, so);
+  }
+  executor_ = options_.executor ? options_.executor : std::make_shared<runs::TriaxialExecutor>();
+  cost_model_ = options_.cost_model ? options_.cost_model : std::make_shared<runs::CostModel>();
+  // What the runs of an earlier session (a resume) taught: their steps and core times.
+  service_->for_each_recorded([this](const runs::Job& job, const runs::JobResult& result) {
+    if (job.spec.value("kind", "") != "triaxial" || !result.value.is_object()) return;
+    try {
+      const runs::TriaxialRun run = runs::TriaxialRun::from_json(job.spec);
+      nlohmann::json summary = result.value;
+      summary.erase("curve");
+      cost_model_->observe(run.particle, run.protocol, dem::TriaxialResult::from_json(summary));
+    } catch (const std::exception&) {  // a record of another kind of job: nothing to learn
+    }
+  });
+}
+
+runs::CostPrediction LiggghtsSimulator::predict_cost(const Dataset& dataset, const std::vector<SimulationRequest>& requests) const {
+  std::vector<std::pair<dem::Particle, dem::TriaxialProtocol>> runs;
+  for (const auto& r : requests)
+    for (const auto& e : dataset.experiments) {
+      const dem::TriaxialProtocol p = protocol_for(e, r.model);
+      for (std::size_t k = 0; k < r.seeds.size(); ++k) runs.emplace_back(particle_for(e), p);
+    }
+  return cost_model_->predict(runs, service_->concurrency());
 }
 
 dem::Particle LiggghtsSimulator::particle_for(const Experiment& e) { return dem::Particle(e.shape); }
@@ -151,6 +158,11 @@ dem::TriaxialProtocol LiggghtsSimulator::protocol_for(const Experiment& e, const
   return dem::TriaxialProtocol::from_json(full);
 }
 
+std::vector<ReplicateReplacement> LiggghtsSimulator::replacements() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return replacements_;
+}
+
 LiggghtsSimulator::Counters LiggghtsSimulator::counters() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return counters_;
@@ -158,139 +170,188 @@ LiggghtsSimulator::Counters LiggghtsSimulator::counters() const {
 
 Simulation LiggghtsSimulator::simulate(const Experiment& experiment, const ModelSpec& model,
                                        const std::vector<std::uint64_t>& seeds) {
-  return run_jobs({&experiment}, model, seeds).front();
+  return run_batch({&experiment}, {{model, seeds}}).front().front();
 }
 
 std::vector<Simulation> LiggghtsSimulator::simulate_all(const Dataset& dataset, const ModelSpec& model,
                                                         const std::vector<std::uint64_t>& seeds) {
   std::vector<const Experiment*> experiments;
   for (const auto& e : dataset.experiments) experiments.push_back(&e);
-  return run_jobs(experiments, model, seeds);
+  return run_batch(experiments, {{model, seeds}}).front();
 }
 
-std::vector<Simulation> LiggghtsSimulator::run_jobs(const std::vector<const Experiment*>& experiments, const ModelSpec& model,
-                                                    const std::vector<std::uint64_t>& seeds) {
-  // Protocols first, in this thread: a model the simulator cannot accept throws here.
+std::vector<std::vector<Simulation>> LiggghtsSimulator::simulate_batch(const Dataset& dataset,
+                                                                       const std::vector<SimulationRequest>& requests) {
+  std::vector<const Experiment*> experiments;
+  for (const auto& e : dataset.experiments) experiments.push_back(&e);
+  return run_batch(experiments, requests);
+}
+
+std::vector<std::vector<Simulation>> LiggghtsSimulator::run_batch(const std::vector<const Experiment*>& experiments,
+                                                                  const std::vector<SimulationRequest>& requests) {
+  // Protocols first: a model the simulator cannot accept throws here, before any run.
   struct Prepared {
     dem::Particle particle;
     dem::TriaxialProtocol protocol;
-    std::string key;  // protocol + particle
     fs::path dir;
+    double predicted_core_seconds = 0.0;
   };
-  std::vector<Prepared> prepared;
-  for (const Experiment* e : experiments) {
-    Prepared p{particle_for(*e), protocol_for(*e, model), "", {}};
-    p.key = p.protocol.to_json().dump() + "|" + particle_key(p.particle);
-    std::string safe_id = e->id;
-    for (auto& c : safe_id)
-      if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.')) c = '_';
-    p.dir = options_.work_dir / safe_id / hex(fnv1a(p.key));
-    prepared.push_back(std::move(p));
-  }
-  std::vector<Job> jobs;
-  for (std::size_t i = 0; i < experiments.size(); ++i)
-    for (std::size_t k = 0; k < seeds.size(); ++k) jobs.push_back({i, k, seeds[k]});
-  std::vector<Outcome> outcomes(jobs.size());
-  std::vector<bool> cached(jobs.size(), false);
+  std::vector<std::vector<Prepared>> prepared(requests.size());  // [request][experiment]
+  for (std::size_t m = 0; m < requests.size(); ++m)
+    for (const Experiment* e : experiments) {
+      Prepared p{particle_for(*e), protocol_for(*e, requests[m].model), {}, 0.0};
+      const std::string key = p.protocol.to_json().dump() + "|" + runs::particle_key(p.particle);
+      std::string safe_id = e->id;
+      for (auto& c : safe_id)
+        if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.')) c = '_';
+      p.dir = options_.work_dir / safe_id / hex(seeds::fnv1a(key));
+      p.predicted_core_seconds = cost_model_->predict(p.particle, p.protocol).core_seconds;
+      prepared[m].push_back(std::move(p));
+    }
 
-  std::atomic<std::size_t> next{0};
-  std::atomic<int> done{0};
-  std::mutex report_mutex;
-  auto work = [&] {
-    while (true) {
-      const std::size_t j = next.fetch_add(1);
-      if (j >= jobs.size()) return;
-      const Job& job = jobs[j];
-      const Experiment& e = *experiments[job.experiment];
-      const Prepared& p = prepared[job.experiment];
-      const std::uint64_t seed = engine_seed(e.id, job.seed);
-      const std::string key = p.key + "|seed " + std::to_string(seed);
-      const auto start = std::chrono::steady_clock::now();
-      bool hit = false;
-      if (options_.cache) {
+  // One slot per (model, experiment, replicate); a replaced replicate moves to its next seed.
+  struct Slot {
+    std::size_t request = 0, experiment = 0, replicate = 0;
+    std::uint64_t engine_seed = 0;   // of the current attempt
+    std::uint64_t first_engine_seed = 0;
+    int attempt = 0;                 // 0: the replicate's own seed
+    bool ok = false;
+    Curve curve;
+    std::string message;
+    double core_seconds = 0.0;
+  };
+  std::vector<Slot> slots;
+  for (std::size_t m = 0; m < requests.size(); ++m)
+    for (std::size_t i = 0; i < experiments.size(); ++i)
+      for (std::size_t k = 0; k < requests[m].seeds.size(); ++k) {
+        Slot slot;
+        slot.request = m;
+        slot.experiment = i;
+        slot.replicate = k;
+        slot.engine_seed = slot.first_engine_seed = seeds::for_experiment(experiments[i]->id, requests[m].seeds[k]);
+        slots.push_back(std::move(slot));
+      }
+  std::vector<std::vector<ReplicateReplacement>> replacements(slots.size());
+
+  std::vector<std::size_t> round(slots.size());
+  for (std::size_t j = 0; j < slots.size(); ++j) round[j] = j;
+  while (!round.empty()) {
+    std::vector<runs::Job> jobs;
+    jobs.reserve(round.size());
+    for (std::size_t j : round) {
+      const Slot& slot = slots[j];
+      const Prepared& p = prepared[slot.request][slot.experiment];
+      // A resumed session runs in folders of its own: a worker of a killed session may still
+      // be finishing in the old one.
+      const int session = service_->session();
+      const std::string folder = "seed_" + std::to_string(slot.engine_seed) + (session > 1 ? "-s" + std::to_string(session) : "");
+      const runs::TriaxialRun run{p.particle, p.protocol, slot.engine_seed, p.dir / folder,
+                                  options_.timeout_s, options_.worker, options_.keep_runs};
+      std::string label = experiments[slot.experiment]->id + " seed " + std::to_string(requests[slot.request].seeds[slot.replicate]);
+      if (slot.attempt > 0) label += " (replacement " + std::to_string(slot.attempt) + ")";
+      jobs.push_back(run.job(std::move(label), p.predicted_core_seconds));
+    }
+    int done = 0;
+    std::vector<bool> learn(jobs.size(), false);  // a run not seen before: the cost model learns from it
+    const auto results = service_->run(jobs, *executor_, [&](const runs::RunEvent& ev) {
+      const Slot& slot = slots[round[ev.index]];
+      learn[ev.index] = ev.source == runs::RunProgress::Source::Executed;  // resumed ones were learnt at opening
+      const bool cached = ev.source != runs::RunProgress::Source::Executed;
+      {
         std::lock_guard<std::mutex> lock(mutex_);
-        if (auto it = cache_.find(key); it != cache_.end()) {
-          outcomes[j] = it->second;
-          outcomes[j].core_seconds = 0.0;
-          hit = true;
+        if (ev.source == runs::RunProgress::Source::Repeated) {
           ++counters_.cache_hits;
+        } else {
+          ++counters_.runs;
+          counters_.core_seconds += ev.result.core_seconds;
+          if (!ev.result.ok) ++counters_.failures;
+          if (ev.source == runs::RunProgress::Source::Resumed) ++counters_.resumed;
+          if (slot.attempt > 0) ++counters_.replacements;
         }
       }
-      if (!hit) {
-        Outcome out;
-        dem::RunOptions run;
-        run.run_dir = p.dir / ("seed_" + std::to_string(seed));
-        run.isolated = true;
-        run.timeout_s = options_.timeout_s;
-        run.worker = options_.worker;
-        try {
-          const dem::TriaxialResult r = dem::run_triaxial(p.particle, p.protocol, seed, run);
-          out.core_seconds = std::isfinite(r.core_seconds) ? r.core_seconds : 0.0;
-          if (r.ok()) {
-            out.curve = loading_curve(r.curve.axial_strain, r.curve.axial_stress_Pa, r.curve.volumetric_strain, r.curve.phase);
-            out.ok = out.curve.size() >= 2;
-            if (!out.ok) out.message = "the run returned fewer than 2 loading samples";
-          } else {
-            out.message = r.message.empty() ? "the triaxial test failed" : r.message;
-          }
-        } catch (const std::exception& ex) {
-          out.message = ex.what();
-        }
-        if (!out.message.empty()) out.message += " (run folder " + run.run_dir.string() + ")";
+      ++done;
+      if (options_.on_run) {
+        std::string message = ev.result.message;
+        if (!message.empty()) message += " (run folder " + ev.job.spec.value("run_dir", std::string()) + ")";
+        options_.on_run(RunReport{experiments[slot.experiment]->id, requests[slot.request].seeds[slot.replicate],
+                                  ev.result.ok, cached, message, ev.result.core_seconds, ev.result.wall_seconds, done,
+                                  static_cast<int>(jobs.size()), ev.source == runs::RunProgress::Source::Resumed,
+                                  slot.attempt});
+      }
+    });
+    std::vector<std::size_t> next;
+    for (std::size_t k = 0; k < round.size(); ++k) {
+      Slot& slot = slots[round[k]];
+      const runs::JobResult& r = results[k];
+      slot.core_seconds += std::isfinite(r.core_seconds) ? r.core_seconds : 0.0;
+      slot.ok = false;
+      slot.message.clear();
+      const dem::TriaxialResult t = runs::triaxial_result(r);
+      if (learn[k]) {
+        const Prepared& p = prepared[slot.request][slot.experiment];
+        cost_model_->observe(p.particle, p.protocol, t);
+      }
+      if (r.ok) {
+        slot.curve = loading_curve(t.curve.axial_strain, t.curve.axial_stress_Pa, t.curve.volumetric_strain, t.curve.phase);
+        slot.ok = slot.curve.size() >= 2;
+        if (!slot.ok) slot.message = "the run returned fewer than 2 loading samples";
+      } else {
+        slot.message = r.message.empty() ? "the triaxial test failed" : r.message;
+      }
+      if (!slot.ok) slot.message += " (run folder " + jobs[k].spec.value("run_dir", std::string()) + ")";
+      if (slot.attempt > 0) {
+        replacements[round[k]].back().ok = slot.ok;
+        std::lock_guard<std::mutex> lock(mutex_);
+        for (auto& x : replacements_)
+          if (x.experiment == experiments[slot.experiment]->id && x.engine_seed == slot.engine_seed) x.ok = slot.ok;
+      }
+      // A bad packing of this seed: the replicate gets the next derived seed.
+      if (!slot.ok && runs::classify_failure(r.message) == runs::FailureKind::Packing &&
+          slot.attempt < options_.max_replacements) {
+        ReplicateReplacement rep;
+        rep.experiment = experiments[slot.experiment]->id;
+        rep.seed = requests[slot.request].seeds[slot.replicate];
+        rep.attempt = slot.attempt + 1;
+        rep.failed_engine_seed = slot.engine_seed;
+        rep.reason = r.message;
+        rep.engine_seed = seeds::replacement(slot.first_engine_seed, rep.attempt);
+        replacements[round[k]].push_back(rep);
         {
           std::lock_guard<std::mutex> lock(mutex_);
-          ++counters_.runs;
-          counters_.core_seconds += out.core_seconds;
-          if (!out.ok) ++counters_.failures;
-          if (out.ok && options_.cache) cache_[key] = out;
+          const bool known = std::any_of(replacements_.begin(), replacements_.end(), [&](const ReplicateReplacement& x) {
+            return x.experiment == rep.experiment && x.failed_engine_seed == rep.failed_engine_seed;
+          });
+          if (!known) replacements_.push_back(rep);
         }
-        if (out.ok && !options_.keep_runs) {
-          std::error_code ec;
-          fs::remove_all(run.run_dir, ec);
-        }
-        outcomes[j] = std::move(out);
-      }
-      cached[j] = hit;
-      const int finished = ++done;
-      if (options_.on_run) {
-        RunReport report{e.id,
-                         job.seed,
-                         outcomes[j].ok,
-                         hit,
-                         outcomes[j].message,
-                         outcomes[j].core_seconds,
-                         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
-                         finished,
-                         static_cast<int>(jobs.size())};
-        std::lock_guard<std::mutex> lock(report_mutex);
-        options_.on_run(report);
+        slot.attempt = rep.attempt;
+        slot.engine_seed = rep.engine_seed;
+        next.push_back(round[k]);
       }
     }
-  };
-  const int threads = std::max(1, std::min<int>(options_.jobs, static_cast<int>(jobs.size())));
-  if (threads == 1) {
-    work();
-  } else {
-    std::vector<std::thread> pool;
-    for (int t = 0; t < threads; ++t) pool.emplace_back(work);
-    for (auto& t : pool) t.join();
+    round = std::move(next);
   }
   // Tidy: drop the model folders that only held removed successful runs.
   if (!options_.keep_runs)
-    for (const auto& p : prepared) {
-      std::error_code ec;
-      if (fs::is_directory(p.dir, ec) && fs::is_empty(p.dir, ec)) fs::remove(p.dir, ec);
-    }
+    for (const auto& per_model : prepared)
+      for (const auto& p : per_model) {
+        std::error_code ec;
+        if (fs::is_directory(p.dir, ec) && fs::is_empty(p.dir, ec)) fs::remove(p.dir, ec);
+      }
 
-  std::vector<Simulation> sims(experiments.size());
-  for (std::size_t j = 0; j < jobs.size(); ++j) {
-    Simulation& s = sims[jobs[j].experiment];
-    s.core_seconds += outcomes[j].core_seconds;
-    if (outcomes[j].ok) {
-      s.replicates.push_back(std::move(outcomes[j].curve));
-      s.seeds.push_back(jobs[j].seed);
+  std::vector<std::vector<Simulation>> sims(requests.size(), std::vector<Simulation>(experiments.size()));
+  for (std::size_t j = 0; j < slots.size(); ++j) {
+    Slot& slot = slots[j];
+    Simulation& s = sims[slot.request][slot.experiment];
+    const std::uint64_t seed = requests[slot.request].seeds[slot.replicate];
+    s.core_seconds += slot.core_seconds;
+    s.replacements.insert(s.replacements.end(), replacements[j].begin(), replacements[j].end());
+    if (slot.ok) {
+      s.replicates.push_back(std::move(slot.curve));
+      s.seeds.push_back(seed);
     } else {
-      s.failures.push_back({jobs[j].seed, outcomes[j].message});
+      std::string why = slot.message;
+      if (slot.attempt > 0) why += " (after " + std::to_string(slot.attempt) + " replacement seed" + (slot.attempt > 1 ? "s" : "") + ")";
+      s.failures.push_back({seed, why});
     }
   }
   return sims;

@@ -113,6 +113,7 @@ json comparison_json(const Dataset& dataset, const ModelSpec& model, const Model
             {"model_description", describe_model(model)},
             {"seeds", seeds},
             {"failed_replicates", ev.failed_replicates},
+            {"replaced_replicates", replacements_json(ev.replacements)},
             {"core_seconds", ev.core_seconds}};
   if (!ev.ok) return j;
   const json c = to_json(ev.comparison);
@@ -195,6 +196,12 @@ std::string comparison_report(const Dataset& dataset, const ModelSpec& model, co
   out << "Seeds per experiment: " << (c.experiments.empty() ? 0 : c.experiments.front().n_replicates)
       << "; failed replicates: " << ev.failed_replicates << "; engine time " << fmt(ev.core_seconds / 3600.0, 3)
       << " core-hours.\n\n";
+  if (!ev.replacements.empty()) {  // replicates whose packing failed, run again with the next derived seed
+    out << "Replaced replicates (a packing that failed, run again with the next derived seed):\n\n";
+    std::istringstream lines(replacements_text(ev.replacements));
+    for (std::string line; std::getline(lines, line);) out << "- " << line << "\n";
+    out << "\n";
+  }
   out << "| experiment | confining | stress error | bias | modulus error | peak error | volumetric RMSE | chi2 / bins | fit |\n"
          "|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& e : c.experiments) {

@@ -2,9 +2,12 @@
 /// The ExperimentSimulator on granevo's DEM engine: every experiment (shape, confining
 /// pressure, particle count, strain rate) is run as a triaxial test by LIGGGHTS in worker
 /// processes (dem::run_triaxial, isolated), with the model's protocol and its effects applied
-/// (protocol changes and deck fragments, parameter values substituted). Runs are
-/// deterministic per seed, cached by (protocol, particle, seed), and spread over `jobs`
-/// concurrent workers. Built only with GRANEVO_WITH_LIGGGHTS.
+/// (protocol changes and deck fragments, parameter values substituted). Every run goes
+/// through the run service (granevo/runs/run_service.hpp): deterministic per seed, never run
+/// twice (identity: protocol, particle, engine seed; with a ledger also across a kill and a
+/// resume), spread over `jobs` threads or the MPI ranks of the service's scheduler, and a
+/// replicate whose packing failed is replaced by the next derived seed. Built only with
+/// GRANEVO_WITH_LIGGGHTS.
 ///   LiggghtsSimulator sim(EffectLibrary::load({builtin_effects_folder()}), {.work_dir = "out/runs"});
 ///   ModelEvaluation ev = evaluate_model(sim, dataset, model, {.seeds = {1, 2, 3, 4}});
 #include <cstdint>
@@ -19,6 +22,8 @@
 #include "granevo/calibration/simulator.hpp"
 #include "granevo/dem/particle.hpp"
 #include "granevo/dem/protocol.hpp"
+#include "granevo/runs/cost_model.hpp"
+#include "granevo/runs/run_service.hpp"
 
 namespace granevo::calibration {
 
@@ -41,6 +46,8 @@ struct RunReport {
   double wall_seconds = 0.0;
   int done = 0;   ///< runs finished in the current simulate / simulate_all call
   int total = 0;  ///< runs in that call
+  bool resumed = false;   ///< taken from the ledger of an earlier session (cached is true too)
+  int replacement = 0;    ///< > 0: the run replaces a failed replicate (attempt number)
 };
 
 struct LiggghtsSimulatorOptions {
@@ -56,11 +63,25 @@ struct LiggghtsSimulatorOptions {
   /// The compression goes this much past the experiment's last measured strain
   /// (relative), at least two samples of the protocol.
   double strain_margin = 0.02;
-  /// Reuse the curve of a (protocol, particle, seed) already run in this simulator.
+  /// Reuse a (protocol, particle, seed) already run (only for the simulator's own service;
+  /// a shared service has its own policy).
   bool cache = true;
   /// The granevo-dem-worker executable (empty: dem's default search).
   std::filesystem::path worker;
   std::function<void(const RunReport&)> on_run;
+  /// A replicate whose run failed for a packing reason (runs::FailureKind::Packing) is run
+  /// again with seeds::replacement(engine seed, 1, 2, ...), at most this many times.
+  int max_replacements = 2;
+  /// The run service to run through: its scheduler (threads or MPI ranks) and its ledger
+  /// (OUT/runs.jsonl makes a command resumable). Null: a private service with `jobs` threads
+  /// and no ledger.
+  std::shared_ptr<runs::RunService> service;
+  /// What runs a triaxial job (null: the DEM engine, runs::TriaxialExecutor). Under MPI the
+  /// serving ranks use their own executor; this one is used where the runs execute here.
+  std::shared_ptr<const runs::Executor> executor;
+  /// The cost model (granevo/runs/cost_model.hpp): predicts every run (the progress line's
+  /// ETA, predict_cost) and learns from every run that ends. Null: a default one.
+  std::shared_ptr<runs::CostModel> cost_model;
   void validate() const;
 };
 
@@ -72,9 +93,12 @@ public:
 
   [[nodiscard]] Simulation simulate(const Experiment& experiment, const ModelSpec& model,
                                     const std::vector<std::uint64_t>& seeds) override;
-  /// All experiments x seeds in one pool of `jobs` workers.
+  /// All experiments x seeds as one batch of the run service.
   [[nodiscard]] std::vector<Simulation> simulate_all(const Dataset& dataset, const ModelSpec& model,
                                                      const std::vector<std::uint64_t>& seeds) override;
+  /// All models x experiments x seeds as one batch (then one batch per round of replacements).
+  [[nodiscard]] std::vector<std::vector<Simulation>> simulate_batch(const Dataset& dataset,
+                                                                    const std::vector<SimulationRequest>& requests) override;
 
   /// The protocol that simulates `experiment` under `model`: model.protocol, the experiment's
   /// settings (particles.count, particles.sphere_radius_m, loading.confining_pressure_Pa,
@@ -86,35 +110,39 @@ public:
   [[nodiscard]] const EffectLibrary& library() const { return library_; }
   [[nodiscard]] const LiggghtsSimulatorOptions& options() const { return options_; }
 
-  /// Totals since construction.
+  /// Totals since construction. A run resumed from the ledger of an earlier session counts
+  /// as a run with its recorded cost (the command consumed it), so an interrupted and resumed
+  /// command reports what an uninterrupted one does.
   struct Counters {
-    long runs = 0;          ///< engine runs started
-    long cache_hits = 0;
-    long failures = 0;
-    double core_seconds = 0.0;  ///< of the engine runs (CPU time of the workers)
+    long runs = 0;          ///< distinct engine runs (run now or resumed)
+    long cache_hits = 0;    ///< runs asked for again (no cost)
+    long failures = 0;      ///< of runs
+    long resumed = 0;       ///< of runs, taken from the ledger of an earlier session
+    long replacements = 0;  ///< replacement runs for failed replicates
+    double core_seconds = 0.0;  ///< of the runs (CPU time of the workers)
   };
   [[nodiscard]] Counters counters() const;
+  [[nodiscard]] runs::RunService& service() { return *service_; }
+  [[nodiscard]] runs::CostModel& cost_model() { return *cost_model_; }
+  /// What simulating these requests would cost (the runs not yet finished in the service are
+  /// not told apart: every run counts), at the service's concurrency: the run plan's figures.
+  [[nodiscard]] runs::CostPrediction predict_cost(const Dataset& dataset, const std::vector<SimulationRequest>& requests) const;
+  /// Every replicate replaced since construction (each failed run once, in the order seen).
+  [[nodiscard]] std::vector<ReplicateReplacement> replacements() const;
 
 private:
-  struct Job {
-    std::size_t experiment = 0;
-    std::size_t replicate = 0;
-    std::uint64_t seed = 0;
-  };
-  struct Outcome {
-    bool ok = false;
-    Curve curve;
-    std::string message;
-    double core_seconds = 0.0;
-  };
-  std::vector<Simulation> run_jobs(const std::vector<const Experiment*>& experiments, const ModelSpec& model,
-                                   const std::vector<std::uint64_t>& seeds);
+  std::vector<std::vector<Simulation>> run_batch(const std::vector<const Experiment*>& experiments,
+                                                 const std::vector<SimulationRequest>& requests);
 
   EffectLibrary library_;
   LiggghtsSimulatorOptions options_;
+  std::unique_ptr<runs::Scheduler> own_scheduler_;
+  std::shared_ptr<runs::RunService> service_;
+  std::shared_ptr<const runs::Executor> executor_;
+  std::shared_ptr<runs::CostModel> cost_model_;
   mutable std::mutex mutex_;
-  std::map<std::string, Outcome> cache_;  ///< successful runs by key
   Counters counters_;
+  std::vector<ReplicateReplacement> replacements_;
 };
 
 /// The loading branch of a DEM curve as a calibration Curve: samples of phase Loading with

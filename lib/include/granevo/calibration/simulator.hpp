@@ -22,13 +22,35 @@ struct ReplicateFailure {
   std::string message;
 };
 
-/// The result of simulating one experiment with K seeds. replicates[i] was run with seeds[i];
-/// a seed whose run failed is in failures instead, with the engine's message.
+/// A replicate whose run failed for a reason of its packing (no consolidation, interlocked
+/// clumps, platen forces that disagree: not a deck or input error) and was run again with a
+/// replacement engine seed (seeds::replacement). One entry per replacement tried.
+struct ReplicateReplacement {
+  std::string experiment;                ///< experiment id
+  std::uint64_t seed = 0;                ///< the replicate, as the caller named it
+  int attempt = 0;                       ///< 1 = first replacement
+  std::uint64_t failed_engine_seed = 0;  ///< the engine seed whose run failed
+  std::string reason;                    ///< why it failed (the engine's message)
+  std::uint64_t engine_seed = 0;         ///< the replacement's engine seed
+  bool ok = false;                       ///< the replacement succeeded (else it failed too)
+};
+[[nodiscard]] nlohmann::json to_json(const ReplicateReplacement& r);
+
+/// The result of simulating one experiment with K seeds. replicates[i] was run with seeds[i]
+/// (for a replaced replicate: with its replacement, listed in `replacements`); a seed whose
+/// run failed, replacements included, is in failures instead, with the engine's message.
 struct Simulation {
   std::vector<Curve> replicates;
   std::vector<std::uint64_t> seeds;
   std::vector<ReplicateFailure> failures;
+  std::vector<ReplicateReplacement> replacements;
   double core_seconds = 0.0;
+};
+
+/// One model of a batch and the seeds to simulate it with.
+struct SimulationRequest {
+  ModelSpec model;
+  std::vector<std::uint64_t> seeds;
 };
 
 class ExperimentSimulator {
@@ -49,6 +71,20 @@ public:
   /// run experiments in parallel (worker processes, MPI); the default calls simulate in turn.
   [[nodiscard]] virtual std::vector<Simulation> simulate_all(const Dataset& dataset, const ModelSpec& model,
                                                              const std::vector<std::uint64_t>& seeds);
+
+  /// Several models at once (a whole stage of a diagnosis: candidates x parameter values,
+  /// each with its seeds): results[m][i] belongs to requests[m] and dataset.experiments[i],
+  /// equal to simulate_all(dataset, requests[m].model, requests[m].seeds). Override to submit
+  /// every run as one batch (the LIGGGHTS simulator does: one batch keeps every rank busy);
+  /// the default calls simulate_all for each request in turn. Throws InputError if the
+  /// simulator rejects one of the models (evaluate_models then evaluates each on its own).
+  [[nodiscard]] virtual std::vector<std::vector<Simulation>> simulate_batch(const Dataset& dataset,
+                                                                            const std::vector<SimulationRequest>& requests);
+
+  /// simulate_batch with the same seeds for every model.
+  [[nodiscard]] std::vector<std::vector<Simulation>> simulate_models(const Dataset& dataset,
+                                                                     const std::vector<ModelSpec>& models,
+                                                                     const std::vector<std::uint64_t>& seeds);
 };
 
 struct EvaluationOptions {
@@ -73,6 +109,7 @@ struct ModelEvaluation {
   DatasetComparison comparison;
   std::vector<SimulatedBand> bands;  ///< per experiment, for overlay plots
   int failed_replicates = 0;
+  std::vector<ReplicateReplacement> replacements;  ///< replicates run again with a new seed
   double core_seconds = 0.0;
 };
 
@@ -81,6 +118,31 @@ struct ModelEvaluation {
 [[nodiscard]] ModelEvaluation evaluate_model(ExperimentSimulator& simulator, const Dataset& dataset,
                                              const ModelSpec& model, const EvaluationOptions& options);
 
+/// One model of a batch of evaluations and its options (seeds, reference noise).
+struct EvaluationRequest {
+  ModelSpec model;
+  EvaluationOptions options;
+};
+
+/// Evaluates several models with one simulate_batch call (every run of every model in one
+/// batch), results in request order and equal to evaluate_model one by one. A model the
+/// simulator rejects is a failed evaluation with the simulator's message (the others are
+/// still evaluated); throws InputError only for invalid options.
+[[nodiscard]] std::vector<ModelEvaluation> evaluate_models(ExperimentSimulator& simulator, const Dataset& dataset,
+                                                           const std::vector<EvaluationRequest>& requests);
+/// The same with one set of options for every model.
+[[nodiscard]] std::vector<ModelEvaluation> evaluate_models(ExperimentSimulator& simulator, const Dataset& dataset,
+                                                           const std::vector<ModelSpec>& models,
+                                                           const EvaluationOptions& options);
+
+/// The evaluation of simulations the caller already has (sims[i] of dataset.experiments[i]).
+[[nodiscard]] ModelEvaluation evaluate_simulations(const Dataset& dataset, const std::vector<Simulation>& sims,
+                                                   const EvaluationOptions& options);
+
 [[nodiscard]] nlohmann::json to_json(const ModelEvaluation& evaluation);
+/// [{experiment, seed, attempt, failed_engine_seed, reason, engine_seed, status}, ...]
+[[nodiscard]] nlohmann::json replacements_json(const std::vector<ReplicateReplacement>& replacements);
+/// "tri_p040k replicate 2: seed 123 failed (the confining stress ...); replaced by seed 456 (ok)", one per line.
+[[nodiscard]] std::string replacements_text(const std::vector<ReplicateReplacement>& replacements);
 
 }  // namespace granevo::calibration
