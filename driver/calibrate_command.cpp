@@ -101,7 +101,7 @@ void add_calibrate_command(CLI::App& app) {
   cmd->add_option("--budget", a->budget, "Evaluations (default 12)");
   cmd->add_option("--minimiser", a->minimiser, "auto (1-D search for one parameter, CMA-ES for more), cmaes or line");
   cmd->callback([a] {
-    const int code = run_calibrate(*a);
+    const int code = run_calibration_command(*a, [&] { return run_calibrate(*a); });
     if (code != 0) throw CLI::RuntimeError(code);
   });
 }

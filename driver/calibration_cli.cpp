@@ -2,16 +2,25 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
 
+#include <chrono>
+#include <mutex>
+
+#include "commands.hpp"
 #include "granevo/calibration/effect_fragment.hpp"
 #include "granevo/dem/triaxial.hpp"
 #include "granevo/error.hpp"
 #include "granevo/io/data_paths.hpp"
 #include "granevo/io/files.hpp"
+#include "granevo/runs/cost_model.hpp"
+#include "granevo/runs/mpi.hpp"
+#include "granevo/runs/triaxial_job.hpp"
+#include "granevo/seeds.hpp"
 
 namespace granevo::driver {
 
@@ -47,8 +56,47 @@ void add_run_inputs(nlohmann::json& result, const CalibrationSession& s, const C
   result["minimiser"] = a.minimiser;
 }
 
+namespace {
+
+// The live progress line (a terminal: redrawn at most 10 times a second; otherwise a plain
+// line every 30 s) and the ordinary progress lines share stderr: a line first clears it.
+struct LiveLine {
+  std::mutex mutex;
+  bool tty = ::isatty(STDERR_FILENO) != 0;
+  bool shown = false;
+  std::chrono::steady_clock::time_point last{};
+  void clear() {
+    if (shown) std::cerr << "\r\033[K";
+    shown = false;
+  }
+};
+LiveLine& live_line() {
+  static LiveLine l;
+  return l;
+}
+
+}  // namespace
+
 void progress(const CalibrationArgs& a, const std::string& tag, const std::string& text) {
-  if (!a.quiet) std::cerr << "[" << tag << "] " << text << std::endl;
+  if (a.quiet) return;
+  LiveLine& l = live_line();
+  std::lock_guard<std::mutex> lock(l.mutex);
+  l.clear();
+  std::cerr << "[" << tag << "] " << text << std::endl;
+}
+
+int run_calibration_command(CalibrationArgs& a, const std::function<int()>& body) {
+  const runs::TriaxialExecutor executor;  // what the serving ranks run
+  return runs::mpi::run_distributed(a.jobs, executor, [&](runs::Scheduler& scheduler) {
+    a.scheduler = &scheduler;
+    if (runs::mpi::launched_under_mpirun() && !a.quiet)
+      std::cerr << "granevo: MPI batch job, " << scheduler.name() << "\n";
+    const int code = body();
+    LiveLine& l = live_line();
+    std::lock_guard<std::mutex> lock(l.mutex);
+    l.clear();
+    return code;
+  });
 }
 
 std::string percent(double v) {
@@ -85,33 +133,92 @@ CalibrationSession open_session(const CalibrationArgs& a, const std::string& tag
   const json full = dem::TriaxialProtocol::from_json(model.protocol, where + ".protocol").to_json();
   s.bound_library = calibration::bind_protocol_defaults(s.library, full);
   s.model = calibration::complete_model(model, s.bound_library, where);
-  s.seeds = dem::replicate_seeds(a.seed, a.seeds);
+  s.seeds = seeds::replicates(a.seed, a.seeds);
+
+  // Every experiment must be runnable under the model: one clear error otherwise, before the
+  // output folder is made.
+  {
+    calibration::LiggghtsSimulatorOptions co;
+    co.work_dir = fs::absolute(s.out / "runs");
+    co.jobs = 1;
+    const calibration::LiggghtsSimulator checker(s.library, co);
+    for (const auto& e : s.dataset.experiments) {
+      try {
+        dem::check_triaxial_input(calibration::LiggghtsSimulator::particle_for(e), checker.protocol_for(e, s.model));
+      } catch (const InputError& ex) {
+        throw InputError("experiment " + e.id + " (" + a.dataset + "): " + ex.what());
+      }
+    }
+  }
+
+  // The run service: the scheduler of run_calibration_command (or --jobs threads) and the
+  // ledger OUT/runs.jsonl, where every finished run is kept the moment it ends.
+  if (!a.scheduler) throw std::logic_error("open_session outside run_calibration_command");
+  fs::create_directories(s.out);
+  runs::RunServiceOptions ro;
+  ro.ledger = s.out / "runs.jsonl";
+  s.service = std::make_shared<runs::RunService>(*a.scheduler, ro);
+  if (s.service->ledger_runs_at_open() > 0)
+    progress(a, tag, "reusing " + std::to_string(s.service->ledger_runs_at_open()) + " finished runs from " +
+                         ro.ledger.string() + (s.service->repaired_bytes() > 0 ? " (a torn last line was dropped)" : ""));
+  if (!a.quiet)
+    s.service->progress().set_on_update([tag](const runs::RunProgress::Snapshot& p) {
+      LiveLine& l = live_line();
+      std::lock_guard<std::mutex> lock(l.mutex);
+      const auto now = std::chrono::steady_clock::now();
+      if (now - l.last < (l.tty ? std::chrono::milliseconds(100) : std::chrono::milliseconds(30000))) return;
+      l.last = now;
+      if (l.tty) {
+        std::cerr << "\r\033[K[" << tag << "] " << p.line() << std::flush;
+        l.shown = true;
+      } else {
+        std::cerr << "[" << tag << "] " << p.line() << std::endl;
+      }
+    });
 
   calibration::LiggghtsSimulatorOptions so;
   so.work_dir = fs::absolute(s.out / "runs");
   so.jobs = a.jobs;
   so.keep_runs = a.keep_runs;
   so.timeout_s = a.timeout;
+  so.service = s.service;
+  // The cost model behind the ETA and the run plan: this machine's figures (measured once by
+  // a short calibration run, then cached: `granevo bench machine`), corrected by every run.
+  runs::MachineFigures machine;
+  try {
+    const bool cached = fs::exists(runs::machine_cache_path());
+    if (!cached) progress(a, tag, "measuring this machine's cost per sphere-step once (a few core-seconds; cached in " +
+                                      runs::machine_cache_path().string() + ")");
+    machine = runs::machine_figures(true);
+  } catch (const std::exception& e) {
+    progress(a, tag, std::string("cost figures: the defaults (") + e.what() + ")");
+  }
+  so.cost_model = std::make_shared<runs::CostModel>(machine);
   const bool verbose = (a.verbose || every_run) && !a.quiet;
   so.on_run = [verbose, tag](const calibration::RunReport& r) {
     if (!verbose && r.ok) return;
     char buf[64];
     std::snprintf(buf, sizeof buf, "%.1f s", r.wall_seconds);
-    std::cerr << "[" << tag << "]   run " << r.done << "/" << r.total << ": " << r.experiment << " seed " << r.seed << " "
-              << (r.cached ? "cached" : r.ok ? std::string("ok (") + buf + ")" : "FAILED: " + r.message) << std::endl;
+    LiveLine& l = live_line();
+    std::lock_guard<std::mutex> lock(l.mutex);
+    l.clear();
+    std::cerr << "[" << tag << "]   run " << r.done << "/" << r.total << ": " << r.experiment << " seed " << r.seed
+              << (r.replacement > 0 ? " (replacement " + std::to_string(r.replacement) + ")" : "") << " "
+              << (r.resumed ? "resumed" : r.cached ? "cached" : r.ok ? std::string("ok (") + buf + ")" : "FAILED: " + r.message)
+              << std::endl;
   };
   s.simulator = std::make_unique<calibration::LiggghtsSimulator>(s.library, so);
-  // Every experiment must be runnable under the model: one clear error otherwise.
-  for (const auto& e : s.dataset.experiments) {
-    try {
-      dem::check_triaxial_input(calibration::LiggghtsSimulator::particle_for(e), s.simulator->protocol_for(e, s.model));
-    } catch (const InputError& ex) {
-      throw InputError("experiment " + e.id + " (" + a.dataset + "): " + ex.what());
-    }
-  }
   s.evaluation.seeds = s.seeds;
   s.evaluation.comparison.misfit.measured_sample_variance_factor = a.measured_sample_factor;
-  fs::create_directories(s.out);
+  // What `granevo resume OUT` re-runs: the command line and the folder it was given in.
+  const auto& line = command_line();
+  if (!line.empty())
+    io::write_json(s.out / "command.json", {{"format", "granevo.command"},
+                                            {"command", line.front()},
+                                            {"arguments", line},
+                                            {"cwd", fs::current_path().string()},
+                                            {"note", "granevo resume " + s.out.string() + " re-runs this command; finished runs "
+                                                     "come from runs.jsonl"}});
   return s;
 }
 
@@ -142,6 +249,30 @@ calibration::Minimiser make_cli_minimiser(const CalibrationArgs& a) {
   calibration::MinimiserOptions o;
   o.kind = calibration::parse_minimiser_kind(a.minimiser, "--minimiser");
   return calibration::make_minimiser(o);
+}
+
+}  // namespace granevo::driver
+
+namespace granevo::driver {
+
+std::vector<std::string> saved_command_line(const std::string& dir, const std::vector<std::string>& extra) {
+  const fs::path file = fs::path(dir) / "command.json";
+  if (!fs::is_regular_file(file)) return {};
+  const json j = io::read_json(file);
+  if (j.value("format", "") != "granevo.command" || !j.contains("arguments") || !j["arguments"].is_array() ||
+      j["arguments"].empty())
+    throw InputError(file.string() + ": arguments: must be the saved command line (a non-empty list)");
+  std::vector<std::string> line = j["arguments"].get<std::vector<std::string>>();
+  const std::string cwd = j.value("cwd", "");
+  if (!cwd.empty()) {
+    std::error_code ec;
+    fs::current_path(cwd, ec);
+    if (ec) throw InputError(file.string() + ": cwd: cannot change to the folder the command was started in, '" + cwd +
+                             "' (" + ec.message() + ")");
+  }
+  for (const auto& x : extra)  // e.g. --quiet: added unless the saved command has it
+    if (std::find(line.begin(), line.end(), x) == line.end()) line.push_back(x);
+  return line;
 }
 
 }  // namespace granevo::driver

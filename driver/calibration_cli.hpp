@@ -1,7 +1,8 @@
 #pragma once
 // What `granevo compare`, `diagnose` and `calibrate` share: their common options, loading
 // the dataset, the effect library and the model (each bad input one clear error), the
-// LIGGGHTS simulator with progress lines, and the plots.
+// LIGGGHTS simulator on the run service (threads or MPI ranks, the resumable ledger
+// OUT/runs.jsonl, OUT/command.json for `granevo resume OUT`) with progress lines, and the plots.
 #include <CLI/CLI.hpp>
 #include <cstdint>
 #include <filesystem>
@@ -14,6 +15,7 @@
 #include "granevo/calibration/effect.hpp"
 #include "granevo/calibration/liggghts_simulator.hpp"
 #include "granevo/calibration/minimiser.hpp"
+#include "granevo/runs/run_service.hpp"
 
 namespace granevo::driver {
 
@@ -38,6 +40,8 @@ struct CalibrationArgs {
   int validation_seeds = -1;  ///< -1: as many as --seeds; 0: none
   std::string minimiser = "auto";
   std::string criterion = "bic";
+  /// Set by run_calibration_command: threads (--jobs) or the MPI ranks.
+  runs::Scheduler* scheduler = nullptr;
 };
 
 /// --model, --out, --seeds, --seed, --jobs, --effects, --measured-sample-factor, --timeout,
@@ -52,9 +56,17 @@ struct CalibrationSession {
   calibration::EffectLibrary bound_library;  ///< defaults bound to the model's protocol
   calibration::ModelSpec model;              ///< completed
   std::vector<std::uint64_t> seeds;
+  /// Every run of the command goes through it: OUT/runs.jsonl, progress (set the stage and
+  /// planned runs with service->progress()), counters.
+  std::shared_ptr<runs::RunService> service;
   std::unique_ptr<calibration::LiggghtsSimulator> simulator;
   calibration::EvaluationOptions evaluation;
 };
+
+/// Runs a calibration command (`body`, which calls open_session) on the run service's
+/// scheduler: --jobs threads, or under mpirun the MPI ranks (rank 0 runs the command and
+/// schedules, ranks 1..P-1 run its LIGGGHTS runs). Returns body's exit code (0 on serving ranks).
+[[nodiscard]] int run_calibration_command(CalibrationArgs& a, const std::function<int()>& body);
 
 /// Loads and checks every input (throws InputError / DatasetError naming the problem) and
 /// checks that every experiment can be run under the model. `tag` prefixes progress lines;

@@ -62,7 +62,7 @@ void add_compare_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("compare", "Compare a model with measured triaxial curves and show where it fails");
   add_common_options(cmd, *a);
   cmd->callback([a] {
-    const int code = run_compare(*a);
+    const int code = run_calibration_command(*a, [&] { return run_compare(*a); });
     if (code != 0) throw CLI::RuntimeError(code);
   });
 }

@@ -64,6 +64,7 @@ int run_diagnose(const CalibrationArgs& a) {
   std::string current;
   o.on_candidate = [&](const std::string& effect, int index, int total) {
     current = effect;
+    s.service->progress().set_candidate(effect);
     progress(a, "diagnose", "candidate " + std::to_string(index) + "/" + std::to_string(total) + ": " + effect);
   };
   o.calibration.on_step = [&](const std::string& effects, const calibration::CalibrationStep& step) {
@@ -87,7 +88,8 @@ int run_diagnose(const CalibrationArgs& a) {
   j["candidates"] = names;
   const auto counters = s.simulator->counters();
   j["engine"] = {{"runs", counters.runs}, {"cache_hits", counters.cache_hits}, {"failures", counters.failures},
-                 {"core_seconds", counters.core_seconds}, {"core_hours", counters.core_seconds / 3600.0}};
+                 {"core_seconds", counters.core_seconds}, {"core_hours", counters.core_seconds / 3600.0},
+                 {"replaced_replicates", calibration::replacements_json(s.simulator->replacements())}};
   io::write_json(s.out / "diagnosis.json", j);
   io::write_text(s.out / "report.md", calibration::diagnosis_report(s.dataset, s.model, d));
   if (!d.ok) {
@@ -153,7 +155,7 @@ void add_diagnose_command(CLI::App& app) {
                   "Held-out seeds on which the fitted candidates are judged (default: as many as --seeds; 0: judge on the "
                   "fitting seeds)");
   cmd->callback([a] {
-    const int code = run_diagnose(*a);
+    const int code = run_calibration_command(*a, [&] { return run_diagnose(*a); });
     if (code != 0) throw CLI::RuntimeError(code);
   });
 }

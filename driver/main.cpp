@@ -1,6 +1,8 @@
 // granevo: designs granular materials by artificial evolution. See `granevo --help`.
 #include <CLI/CLI.hpp>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include "commands.hpp"
 #include "granevo/error.hpp"
@@ -21,7 +23,27 @@ int main(int argc, char** argv) {
   granevo::driver::add_diagnose_command(app);
   granevo::driver::add_calibrate_command(app);
   granevo::driver::add_synthesize_command(app);
+  granevo::driver::add_machine_bench_command(app);
 #endif
+  // `granevo resume DIR` of a compare / diagnose / calibrate folder re-runs its saved command
+  // (finished runs come from DIR/runs.jsonl); a campaign folder goes to the campaign resume.
+  std::vector<std::string> line(argv + 1, argv + argc);
+  if (line.size() >= 2 && line[0] == "resume") {
+    try {
+      auto saved = granevo::driver::saved_command_line(line[1], {line.begin() + 2, line.end()});
+      if (!saved.empty()) line = std::move(saved);
+    } catch (const std::exception& e) {
+      std::cerr << "granevo: error: " << e.what() << '\n';
+      return 2;
+    }
+  }
+  granevo::driver::command_line() = line;
+  std::vector<std::string> arguments{argv[0]};
+  arguments.insert(arguments.end(), line.begin(), line.end());
+  std::vector<char*> pointers;
+  for (auto& a : arguments) pointers.push_back(a.data());
+  argc = static_cast<int>(pointers.size());
+  argv = pointers.data();
   if (argc > 1 && argv[1][0] != '-') {
     bool known = false;
     std::string names;
