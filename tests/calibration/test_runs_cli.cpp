@@ -1,8 +1,10 @@
-// The calibration commands on the run service with the engine: `mpirun -np 3 granevo diagnose`
-// gives the serial diagnosis, and `kill -9` during a diagnosis + `granevo resume DIR` gives the
-// uninterrupted one with every finished run kept ([mpi][dem]: two experiments of 64 triangle
-// trimers to 2 % strain, 2 fitting + 2 held-out seeds, 2 candidates with a budget of 2: 32
-// runs of ~1.3 core-s per diagnosis; ~2 core-minutes for the three diagnoses).
+// The calibration commands on the run service with the engine: `mpirun -np 3 granevo diagnose`,
+// killed with SIGKILL in the middle (the whole job: mpirun, its ranks and their LIGGGHTS
+// workers, as a batch system's time limit does) and continued with `mpirun -np 3 granevo
+// resume DIR`, gives the serial uninterrupted diagnosis, with every run once and bit-identical
+// curves ([mpi][dem]: two experiments of 64 triangle trimers to 2 % strain, 2 fitting + 2
+// held-out seeds, candidates friction and rolling resistance with a budget of 2: ~28 runs of
+// ~2 core-s per diagnosis).
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -10,6 +12,7 @@
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <filesystem>
+#include <map>
 #include <set>
 #include <thread>
 
@@ -24,22 +27,30 @@ using nlohmann::json;
 
 namespace {
 
-// The physics of a result file: every core-time figure (machine- and load-dependent) removed.
-json physics(json j) {
+const std::string kMpirun = "mpirun --allow-run-as-root --oversubscribe -np 3";
+
+// A result file without what depends on the machine or the output folder: every core-time
+// figure removed, the folder's name (in failed runs' messages) replaced.
+json physics(json j, const std::string& folder) {
   if (j.is_object()) {
     json out = json::object();
     for (auto& [k, v] : j.items())
-      if (k.find("core_seconds") == std::string::npos && k.find("core_hours") == std::string::npos) out[k] = physics(v);
+      if (k.find("core_seconds") == std::string::npos && k.find("core_hours") == std::string::npos) out[k] = physics(v, folder);
     return out;
   }
   if (j.is_array())
-    for (auto& v : j) v = physics(v);
+    for (auto& v : j) v = physics(v, folder);
+  if (j.is_string()) {
+    std::string s = j.get<std::string>();
+    for (std::size_t at; (at = s.find(folder)) != std::string::npos;) s.replace(at, folder.size(), "OUT");
+    return s;
+  }
   return j;
 }
 
 std::vector<std::string> diagnose_args(const fs::path& data, const fs::path& out) {
   return {"diagnose", data.string(), "--out", out.string(), "--seeds", "2", "--validation-seeds", "2", "--budget", "2",
-          "--candidates", "friction,damping", "--measured-sample-factor", "0.25", "--no-plot", "--quiet"};
+          "--candidates", "friction,rolling_resistance", "--measured-sample-factor", "0.25", "--no-plot", "--quiet"};
 }
 
 std::map<std::string, json> runs_by_id(const fs::path& ledger) {
@@ -53,7 +64,8 @@ std::map<std::string, json> runs_by_id(const fs::path& ledger) {
 
 }  // namespace
 
-TEST_CASE("mpirun -np 3 diagnose equals serial, and kill -9 + resume equals uninterrupted (engine)", "[mpi][dem][calibration]") {
+TEST_CASE("mpirun -np 3 diagnose, killed with SIGKILL and resumed, equals the serial diagnosis (engine)",
+          "[mpi][dem][calibration]") {
   const fs::path base = fs::temp_directory_path() / ("granevo_runs_cli_" + std::to_string(::getpid()));
   fs::remove_all(base);
   fs::create_directories(base);
@@ -71,61 +83,81 @@ TEST_CASE("mpirun -np 3 diagnose equals serial, and kill -9 + resume equals unin
   CHECK(reference["engine"]["runs"] == reference_runs.size());
   CHECK(io::read_json(base / "serial" / "command.json")["command"] == "diagnose");
 
-  // 2. Under mpirun: rank 0 schedules, ranks 1-2 run. The same diagnosis, the same runs.
-  const auto mpi = testing::run_cli(diagnose_args(data, base / "mpi"), "mpirun --allow-run-as-root --oversubscribe -np 3 ");
-  INFO(mpi.err);
-  REQUIRE(mpi.exit_code == 0);
-  CHECK(physics(io::read_json(base / "mpi" / "diagnosis.json")) == physics(reference));
-  const auto mpi_runs = runs_by_id(base / "mpi" / "runs.jsonl");
-  REQUIRE(mpi_runs.size() == reference_runs.size());
-  std::set<int> workers;
-  for (const auto& [id, r] : mpi_runs) {
-    REQUIRE(reference_runs.count(id));
-    CHECK(r["value"]["curve"] == reference_runs.at(id)["value"]["curve"]);  // bit-identical curves
-    workers.insert(r["worker"].get<int>());
-  }
-  CHECK(workers == std::set<int>{1, 2});
-
-  // 3. kill -9 in the middle of a diagnosis, then `granevo resume DIR`.
-  const fs::path killed = base / "killed";
+  // 2. The same under mpirun (rank 0 schedules, ranks 1-2 run), killed with SIGKILL - mpirun,
+  //    every rank and their workers at once - when half of the runs are on disk.
+  const fs::path job = base / "mpi";
   const pid_t child = ::fork();
   REQUIRE(child >= 0);
   if (child == 0) {
-    std::vector<std::string> args = diagnose_args(data, killed);
-    args.insert(args.begin(), GRANEVO_CLI_PATH);
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    ::execv(GRANEVO_CLI_PATH, argv.data());
+    ::setpgid(0, 0);  // its own process group: the whole MPI job is killed as one
+    std::string command = "exec " + kMpirun + " " + testing::shell_quote(GRANEVO_CLI_PATH);
+    for (const auto& a : diagnose_args(data, job)) command += " " + testing::shell_quote(a);
+    command += " >/dev/null 2>" + testing::shell_quote((base / "mpi.err").string());
+    ::execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
     ::_exit(127);
   }
+  ::setpgid(child, child);
   const std::size_t kill_at = reference_runs.size() / 2;
   std::size_t seen = 0;
   for (int i = 0; i < 6000 && seen < kill_at; ++i) {  // at most 10 min
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    seen = runs::read_ledger(killed / "runs.jsonl").size();
+    seen = runs::read_ledger(job / "runs.jsonl").size();
   }
-  REQUIRE(::kill(child, SIGKILL) == 0);
+  REQUIRE(::kill(-child, SIGKILL) == 0);
   int status = 0;
   REQUIRE(::waitpid(child, &status, 0) == child);
-  REQUIRE(WIFSIGNALED(status));
-  const std::size_t before = runs::read_ledger(killed / "runs.jsonl").size();
-  CHECK(before >= kill_at);
-  CHECK(before < reference_runs.size());
-  CHECK_FALSE(fs::exists(killed / "diagnosis.json"));
+  const auto first = runs_by_id(job / "runs.jsonl");
+  INFO(first.size() << " runs on disk when killed");
+  CHECK(first.size() >= kill_at);
+  CHECK(first.size() < reference_runs.size());
+  CHECK_FALSE(fs::exists(job / "diagnosis.json"));
+  std::set<int> workers;
+  for (const auto& [id, r] : first) workers.insert(r["worker"].get<int>());
+  CHECK(workers == std::set<int>{1, 2});  // both running ranks ran some
 
-  const auto resumed = testing::run_cli({"resume", killed.string()});
+  // 3. `mpirun -np 3 granevo resume DIR`: the uninterrupted serial diagnosis, each run once.
+  const auto resumed = testing::run_cli({"resume", job.string()}, kMpirun + " ");
   INFO(resumed.err);
   REQUIRE(resumed.exit_code == 0);
-  CHECK(physics(io::read_json(killed / "diagnosis.json")) == physics(reference));
-  const auto all = runs_by_id(killed / "runs.jsonl");  // each run once
+  CHECK(physics(io::read_json(job / "diagnosis.json"), job.string()) == physics(reference, (base / "serial").string()));
+  const auto all = runs_by_id(job / "runs.jsonl");
   CHECK(all.size() == reference_runs.size());
   int second_session = 0;
   for (const auto& [id, r] : all) {
     REQUIRE(reference_runs.count(id));
-    CHECK(r["value"]["curve"] == reference_runs.at(id)["value"]["curve"]);
+    CHECK(r["value"]["curve"] == reference_runs.at(id)["value"]["curve"]);  // bit-identical curves
     second_session += r["session"] == 2;
   }
-  CHECK(second_session == static_cast<int>(reference_runs.size() - before));  // nothing finished was run again
+  CHECK(second_session == static_cast<int>(reference_runs.size() - first.size()));  // nothing finished ran again
   fs::remove_all(base);
+}
+
+TEST_CASE("granevo resume DIR re-runs the command saved in DIR/command.json, campaigns stay campaigns", "[unit][calibration]") {
+  const fs::path dir = fs::temp_directory_path() / ("granevo_resume_cli_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "a");
+  // The saved command runs from its saved folder: a relative dataset path resolves there.
+  io::write_json(dir / "a" / "command.json", {{"format", "granevo.command"},
+                                               {"command", "compare"},
+                                               {"arguments", {"compare", "no/such/dataset", "--out", (dir / "a").string()}},
+                                               {"cwd", dir.string()}});
+  auto r = testing::run_cli({"resume", (dir / "a").string()});
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.err, Catch::Contains("DATASET: must be a dataset folder, got 'no/such/dataset'"));
+  io::write_json(dir / "a" / "command.json", {{"format", "granevo.command"}, {"arguments", json::array()}});
+  r = testing::run_cli({"resume", (dir / "a").string()});
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.err, Catch::Contains("command.json: arguments: must be the saved command line"));
+  io::write_json(dir / "a" / "command.json", {{"format", "granevo.command"},
+                                               {"arguments", {"compare", "x", "--out", "y"}},
+                                               {"cwd", (dir / "gone").string()}});
+  r = testing::run_cli({"resume", (dir / "a").string()});
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.err, Catch::Contains("cwd: cannot change to the folder the command was started in"));
+  // No saved command: the campaign resume answers.
+  fs::create_directories(dir / "b");
+  r = testing::run_cli({"resume", (dir / "b").string()});
+  CHECK(r.exit_code != 0);
+  CHECK_THAT(r.err, Catch::Contains("holds no campaign"));
+  fs::remove_all(dir);
 }

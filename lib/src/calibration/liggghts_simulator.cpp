@@ -241,11 +241,7 @@ std::vector<std::vector<Simulation>> LiggghtsSimulator::run_batch(const std::vec
     for (std::size_t j : round) {
       const Slot& slot = slots[j];
       const Prepared& p = prepared[slot.request][slot.experiment];
-      // A resumed session runs in folders of its own: a worker of a killed session may still
-      // be finishing in the old one.
-      const int session = service_->session();
-      const std::string folder = "seed_" + std::to_string(slot.engine_seed) + (session > 1 ? "-s" + std::to_string(session) : "");
-      const runs::TriaxialRun run{p.particle, p.protocol, slot.engine_seed, p.dir / folder,
+      const runs::TriaxialRun run{p.particle, p.protocol, slot.engine_seed, p.dir / ("seed_" + std::to_string(slot.engine_seed)),
                                   options_.timeout_s, options_.worker, options_.keep_runs};
       std::string label = experiments[slot.experiment]->id + " seed " + std::to_string(requests[slot.request].seeds[slot.replicate]);
       if (slot.attempt > 0) label += " (replacement " + std::to_string(slot.attempt) + ")";
