@@ -9,9 +9,10 @@ using namespace granevo::runs;
 
 namespace {
 
-MachineFigures figures(double us, double fixed) {
+MachineFigures figures(double us, double fixed, double us_per_step = 0.0) {
   MachineFigures m;
   m.microseconds_per_sphere_step = us;
+  m.microseconds_per_step = us_per_step;
   m.fixed_core_seconds = fixed;
   return m;
 }
@@ -53,6 +54,14 @@ TEST_CASE("the cost of a run is spheres x steps x the cost per sphere-step plus 
   CHECK(model.predict(tri, q).core_seconds < one.core_seconds);
   // A sphere has a third of a trimer's spheres.
   CHECK(model.predict(dem::Particle::from_shape("sphere"), p).core_seconds < one.core_seconds);
+  // The walls' cost per step comes on top, whatever the packing size.
+  const CostModel walls(figures(0.3, 0.5, 40.0));
+  CHECK(walls.predict(tri, p).core_seconds == Approx(one.core_seconds + 40e-6 * s.total()));
+  // Figures round-trip through the cache file's JSON.
+  const MachineFigures back = MachineFigures::from_json(figures(0.3, 0.5, 40.0).to_json());
+  CHECK(back.microseconds_per_step == 40.0);
+  CHECK(back.microseconds_per_sphere_step == 0.3);
+  CHECK(back.to_json()["version"] == MachineFigures::kVersion);
 }
 
 TEST_CASE("the wall time of a batch is the dynamic schedule's makespan", "[unit][runs]") {

@@ -54,9 +54,11 @@ std::string kind_key(const dem::Particle& particle, const dem::TriaxialProtocol&
 }  // namespace
 
 json MachineFigures::to_json() const {
-  return {{"host", host},
+  return {{"version", kVersion},
+          {"host", host},
           {"cpu_model", cpu_model},
           {"microseconds_per_sphere_step", microseconds_per_sphere_step},
+          {"microseconds_per_step", microseconds_per_step},
           {"fixed_core_seconds", fixed_core_seconds},
           {"source", source},
           {"measured_at", measured_at},
@@ -70,6 +72,7 @@ MachineFigures MachineFigures::from_json(const json& j) {
   m.host = j.value("host", "");
   m.cpu_model = j.value("cpu_model", "");
   m.microseconds_per_sphere_step = j.value("microseconds_per_sphere_step", m.microseconds_per_sphere_step);
+  m.microseconds_per_step = j.value("microseconds_per_step", m.microseconds_per_step);
   m.fixed_core_seconds = j.value("fixed_core_seconds", m.fixed_core_seconds);
   m.source = j.value("source", "default");
   m.measured_at = j.value("measured_at", "");
@@ -111,35 +114,65 @@ MachineFigures measure_machine(const fs::path& work_dir) {
   MachineFigures m;
   std::tie(m.host, m.cpu_model) = machine_identity();
   m.load_before = load_average();
-  // Two packing sizes of the short fitness protocol separate the cost per sphere-step (the
-  // slope) from the fixed cost per run (the intercept).
+  // Two packing sizes; per stage, (spheres, core time per step) points: the intercept is the
+  // cost per step of walls and servos, the slope the cost per sphere-step.
   json runs = json::array();
-  std::vector<std::pair<double, double>> points;  // (sphere-steps, core-seconds)
+  struct Point {
+    double spheres, us_per_step, weight;
+  };
+  std::vector<Point> points;
+  std::vector<std::pair<double, dem::TriaxialResult>> results;
   for (int count : {80, 240}) {
-    dem::TriaxialProtocol p = dem::TriaxialProtocol::fitness();
+    dem::TriaxialProtocol p;
     p.particles.count = count;
+    p.loading.final_strain = 0.01;
     TriaxialRun run{dem::Particle::from_shape("tri"), p, 1, work_dir / ("tri_" + std::to_string(count)), 0.0, {}, false};
     const dem::TriaxialResult r = execute(run);
     if (!r.ok()) throw std::runtime_error("the machine calibration run (" + std::to_string(count) + " trimers) failed: " + r.message);
-    const double sphere_steps = static_cast<double>(r.spheres) * static_cast<double>(r.steps);
-    points.emplace_back(sphere_steps, r.core_seconds);
+    json stages = json::object();
+    for (const auto& st : r.stages) {
+      stages[st.name] = {{"steps", st.steps}, {"core_seconds", st.core_seconds}};
+      if ((st.name == "grow" || st.name == "consolidate" || st.name == "shear") && st.steps > 0)
+        points.push_back({static_cast<double>(r.spheres), 1e6 * st.core_seconds / static_cast<double>(st.steps),
+                          static_cast<double>(st.steps)});
+    }
     runs.push_back({{"clumps", count}, {"spheres", r.spheres}, {"steps", r.steps}, {"core_seconds", r.core_seconds},
-                    {"wall_seconds", r.wall_seconds}});
+                    {"wall_seconds", r.wall_seconds}, {"stages", stages}});
+    results.emplace_back(static_cast<double>(r.spheres), r);
   }
-  const auto [s1, c1] = points[0];
-  const auto [s2, c2] = points[1];
-  double slope = (c2 - c1) / (s2 - s1);
-  double fixed = c1 - slope * s1;
-  if (!(slope > 0) || fixed < 0) {  // a noisy pair (load): the larger run alone, no fixed part
-    slope = c2 / s2;
-    fixed = 0.0;
+  // Weighted least squares: us_per_step = a + b spheres.
+  double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (const auto& p : points) {
+    sw += p.weight;
+    sx += p.weight * p.spheres;
+    sy += p.weight * p.us_per_step;
+    sxx += p.weight * p.spheres * p.spheres;
+    sxy += p.weight * p.spheres * p.us_per_step;
   }
-  m.microseconds_per_sphere_step = slope * 1e6;
+  const double det = sw * sxx - sx * sx;
+  double b = det > 0 ? (sw * sxy - sx * sy) / det : 0.0;
+  double a = sw > 0 ? (sy - b * sx) / sw : 0.0;
+  if (!(b > 0) || a < 0) {  // a noisy pair (load): no per-step part
+    a = 0.0;
+    b = sxx > 0 ? sxy / sxx : 0.3;
+  }
+  m.microseconds_per_step = a;
+  m.microseconds_per_sphere_step = b;
+  double fixed = 0.0;
+  for (const auto& [spheres, r] : results) {
+    double staged = 0.0;
+    for (const auto& st : r.stages)
+      if (st.name == "grow" || st.name == "consolidate" || st.name == "shear")
+        staged += 1e-6 * static_cast<double>(st.steps) * (a + b * spheres);
+    fixed += std::max(0.0, r.core_seconds - staged) / static_cast<double>(results.size());
+  }
   m.fixed_core_seconds = fixed;
   m.source = "measured";
   m.measured_at = utc_now();
   m.load_after = load_average();
-  m.details = {{"runs", runs}, {"protocol", "TriaxialProtocol::fitness(), triangle trimers, seed 1"}};
+  m.details = {{"runs", runs},
+               {"protocol", "TriaxialProtocol defaults to 1 % strain, triangle trimers, seed 1"},
+               {"fit", "core seconds per step of growth, consolidation and compression = a + b spheres (weighted by steps)"}};
   std::error_code ec;
   fs::remove_all(work_dir, ec);
   return m;
@@ -149,7 +182,8 @@ MachineFigures machine_figures(bool measure_if_missing, bool refresh) {
   const fs::path cache = machine_cache_path();
   if (!refresh && fs::is_regular_file(cache)) {
     try {
-      return MachineFigures::from_json(io::read_json(cache));
+      const json j = io::read_json(cache);
+      if (j.value("version", 1) == MachineFigures::kVersion) return MachineFigures::from_json(j);
     } catch (const std::exception&) {  // a damaged cache: measure again or use the defaults
     }
   }
@@ -192,7 +226,8 @@ StepEstimate CostModel::steps(const dem::Particle& particle, const dem::Triaxial
 }
 
 double CostModel::raw_core_seconds(double spheres, const StepEstimate& steps) const {
-  return machine_.fixed_core_seconds + machine_.microseconds_per_sphere_step * 1e-6 * steps.total() * spheres;
+  return machine_.fixed_core_seconds +
+         1e-6 * steps.total() * (machine_.microseconds_per_step + machine_.microseconds_per_sphere_step * spheres);
 }
 
 CostPrediction CostModel::predict(const dem::Particle& particle, const dem::TriaxialProtocol& protocol) const {

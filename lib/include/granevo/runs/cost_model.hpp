@@ -1,6 +1,7 @@
 #pragma once
-/// What a triaxial run costs before it runs: spheres x steps x this machine's cost per
-/// sphere-step, plus a fixed cost per run (worker start, deck set-up). The steps of packing
+/// What a triaxial run costs before it runs: steps x (this machine's cost per step of the
+/// walls and servos + spheres x its cost per sphere-step), plus a fixed cost per run (worker
+/// start, deck set-up, insertion). The steps of packing
 /// growth and compression follow from the protocol; those of consolidation are not known in
 /// advance and are modelled as a simulated time, learnt from the runs that finished (per shape
 /// and confining pressure, then overall); a correction of the core time learnt the same way
@@ -29,9 +30,14 @@ namespace granevo::runs {
 struct MachineFigures {
   std::string host;
   std::string cpu_model;
-  double microseconds_per_sphere_step = 0.30;  ///< core time per sphere per time step
+  /// Defaults: docs/triaxial.md's 0.25-0.31 core-us per sphere-step at 600-6000 spheres.
+  double microseconds_per_sphere_step = 0.25;  ///< core time per sphere per time step
+  /// Core time per time step that does not grow with the spheres: the 14 mesh walls, their
+  /// servos and the averaging fixes (~ the cost of 100-200 spheres).
+  double microseconds_per_step = 33.0;
   double fixed_core_seconds = 0.30;            ///< per run: worker start, deck set-up, insertion
   std::string source = "default";              ///< "measured" (by measure_machine) or "default" (docs/triaxial.md)
+  static constexpr int kVersion = 2;           ///< of the cached file: another version is measured again
   std::string measured_at;                     ///< UTC, ISO 8601
   double load_before = -1.0, load_after = -1.0;  ///< 1-minute load average around the measurement
   nlohmann::json details = nlohmann::json::object();  ///< the calibration runs
@@ -43,8 +49,10 @@ struct MachineFigures {
 [[nodiscard]] std::pair<std::string, std::string> machine_identity();
 /// $XDG_CACHE_HOME/granevo (else ~/.cache/granevo) / machine-HOST-CPUHASH.json.
 [[nodiscard]] std::filesystem::path machine_cache_path();
-/// Runs the calibration deck (triangle trimers at two packing sizes, the short fitness
-/// protocol; a few core-seconds) in `work_dir` and derives the figures.
+/// Runs the calibration deck (triangle trimers at two packing sizes, compressed to 1 %
+/// strain; ~10 core-seconds) in `work_dir` and derives the figures: per stage (growth,
+/// consolidation, compression) the cost per step against the number of spheres gives the cost
+/// per step (intercept) and per sphere-step (slope); what the stages leave is the fixed part.
 [[nodiscard]] MachineFigures measure_machine(const std::filesystem::path& work_dir);
 /// The cached figures of this machine; if none (or `refresh`): measured now and cached when
 /// `measure_if_missing`, else the defaults (source "default").
@@ -91,9 +99,9 @@ public:
   /// The model's state: machine figures, learnt consolidation times and correction.
   [[nodiscard]] nlohmann::json to_json() const;
 
-  /// Simulated time of consolidation before any run of a kind was seen (measured on triangle
-  /// trimers, dimers, rods and spheres at 40-170 kPa, docs/runs.md).
-  static constexpr double kPriorConsolidationTime_s = 0.012;
+  /// Simulated time of consolidation before any run of a kind was seen (0.009-0.019 s for
+  /// dimers, rods and triangle trimers, 0.015-0.026 s for spheres at 40-170 kPa: docs/runs.md).
+  static constexpr double kPriorConsolidationTime_s = 0.013;
 
 private:
   [[nodiscard]] double consolidation_time(const dem::Particle& particle, const dem::TriaxialProtocol& protocol) const;
