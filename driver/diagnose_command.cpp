@@ -35,27 +35,17 @@ std::string step_line(const calibration::ParameterSpace& space, const calibratio
          (s.ok ? "stress error " + percent(s.stress_rmse_rel) + ", " + misfit : "failed: " + s.message);
 }
 
-// Core-seconds of one engine run, for the plan and the ETA: spheres x steps x the engine's
-// cost per sphere-step (0.3 us on the development machine; GRANEVO_US_PER_SPHERE_STEP
-// overrides it) plus a fixed start-up cost. Steps: radius growth, consolidation (measured:
-// ~7,500 steps at 200 clumps, ~13,800 at 2,000) and the compression to the final strain.
-calibration::RunCostModel provisional_cost_model(const CalibrationSession& s) {
-  double us = 0.3;
-  if (const char* v = std::getenv("GRANEVO_US_PER_SPHERE_STEP"); v && *v) us = std::atof(v);
-  const auto* sim = s.simulator.get();
-  return [sim, us](const calibration::Experiment& e, const calibration::ModelSpec& m) {
-    dem::TriaxialProtocol p;
+// Core-seconds of one engine run, for the plan and the ETA: the session's cost model
+// (granevo/runs/cost_model.hpp: this machine's figures, measured once and cached, the steps
+// the protocol implies per stage, corrected by every run that ends).
+calibration::RunCostModel session_cost_model(const CalibrationSession& s) {
+  auto* sim = s.simulator.get();
+  return [sim](const calibration::Experiment& e, const calibration::ModelSpec& m) {
     try {
-      p = sim->protocol_for(e, m);
+      return sim->cost_model().predict(calibration::LiggghtsSimulator::particle_for(e), sim->protocol_for(e, m)).core_seconds;
     } catch (const std::exception&) {
       return 0.0;
     }
-    const double spheres = static_cast<double>(e.n_particles) * static_cast<double>(std::max<std::size_t>(1, e.shape.centers.size()));
-    const double dt = p.timestep();
-    const double consolidation = 7500.0 * std::pow(std::max(1, e.n_particles) / 200.0, 0.26);
-    const double shear = p.loading.final_strain / (p.loading.strain_rate_per_s * dt);
-    const double steps = p.packing.growth_steps + consolidation + shear;
-    return 0.3 + us * 1e-6 * spheres * steps;
   };
 }
 
@@ -108,6 +98,7 @@ int run_diagnose(const CalibrationArgs& a) {
   std::string current;
   o.on_candidate = [&](const std::string& effect, int index, int total) {
     current = effect;
+    s.service->progress().set_candidate(effect);
     progress(a, "diagnose", "candidate " + std::to_string(index) + "/" + std::to_string(total) + ": " + effect);
   };
   o.calibration.on_step = [&](const std::string& effects, const calibration::CalibrationStep& step) {
@@ -116,7 +107,7 @@ int run_diagnose(const CalibrationArgs& a) {
   };
   // The plan, before the first run.
   const calibration::DiagnosisPlan plan =
-      calibration::plan_diagnosis(*s.simulator, s.dataset, s.model, candidates, o, provisional_cost_model(s), a.jobs);
+      calibration::plan_diagnosis(*s.simulator, s.dataset, s.model, candidates, o, session_cost_model(s), s.service->concurrency());
   io::write_json(s.out / "plan.json", calibration::to_json(plan));
   if (a.estimate) {
     if (a.json) std::cout << calibration::to_json(plan).dump(2) << "\n";
@@ -159,7 +150,8 @@ int run_diagnose(const CalibrationArgs& a) {
   j["candidates"] = names;
   const auto counters = s.simulator->counters();
   j["engine"] = {{"runs", counters.runs}, {"cache_hits", counters.cache_hits}, {"failures", counters.failures},
-                 {"core_seconds", counters.core_seconds}, {"core_hours", counters.core_seconds / 3600.0}};
+                 {"core_seconds", counters.core_seconds}, {"core_hours", counters.core_seconds / 3600.0},
+                 {"replaced_replicates", calibration::replacements_json(s.simulator->replacements())}};
   j["plan"] = calibration::to_json(plan);
   io::write_json(s.out / "diagnosis.json", j);
   io::write_text(s.out / "report.md", calibration::diagnosis_report(s.dataset, s.model, d));
@@ -250,7 +242,7 @@ void add_diagnose_command(CLI::App& app) {
                   "Held-out seeds on which the fitted candidates are judged (default: as many as --seeds; 0: judge on the "
                   "fitting seeds)");
   cmd->callback([a] {
-    const int code = run_diagnose(*a);
+    const int code = run_calibration_command(*a, [&] { return run_diagnose(*a); });
     if (code != 0) throw CLI::RuntimeError(code);
   });
 }
