@@ -48,7 +48,26 @@ def overlay(data, out):
             label = "%s (error %.0f %%)" % (model["label"], 100 * model["stress_rmse_rel"])
             ax.plot(s, mean, color=col, lw=1.6, label=label)
         ax.plot(strain, [q / 1e3 for q in m["deviator_Pa"]], "k.", ms=2.5, label="measured")
-        ax.set_title("%s  (%.0f kPa)" % (e["id"], e["confining_pressure_Pa"] / 1e3), fontsize=9)
+        # Unload-reload cycles: measured loops (black line) and each seed's simulated loop, in an inset.
+        if m.get("cycles"):
+            ins = ax.inset_axes([0.52, 0.08, 0.45, 0.4])
+            for k, model in enumerate(e["models"]):
+                col = COLOURS[k % len(COLOURS)]
+                for rep in model.get("replicates_cycles", []):
+                    for cy in rep[:len(m["cycles"])]:
+                        ins.plot([100 * x for x in cy["axial_strain"]], [q / 1e3 for q in cy["deviator_Pa"]], color=col,
+                                 lw=0.6, alpha=0.6)
+            for cy in m["cycles"]:
+                ins.plot([100 * x for x in cy["axial_strain"]], [q / 1e3 for q in cy["deviator_Pa"]], "k.-", ms=2, lw=0.6)
+            errs = [v for model in e["models"][:1] for v in model.get("unload_reload_rel_error", []) if v is not None]
+            ins.set_title("unload-reload" + (" (%+.0f %%)" % (100 * errs[0]) if errs else ""), fontsize=6)
+            ins.tick_params(labelsize=5)
+        title = "%s  (%.0f kPa)" % (e["id"], e["confining_pressure_Pa"] / 1e3)
+        if "initial_packing_fraction" in m:
+            sims = ", ".join("%.3f" % model["initial_packing_fraction_mean"] for model in e["models"]
+                             if "initial_packing_fraction_mean" in model)
+            title += "\nphi measured %.3f, simulated %s" % (m["initial_packing_fraction"], sims or "-")
+        ax.set_title(title, fontsize=8)
         ax.set_xlabel("axial strain (%)", fontsize=8)
         ax.set_ylabel("deviator q (kPa)", fontsize=8)
         ax.tick_params(labelsize=7)

@@ -182,3 +182,94 @@ TEST_CASE("CSV parsing: blank lines, CRLF, plus signs and too few rows", "[unit]
   REQUIRE(problems.size() == 1);
   CHECK(problems[0].rfind("z.csv:1: header:", 0) == 0);
 }
+
+TEST_CASE("initial densities and unload-reload cycles load from the manifest and a segment column", "[unit][calibration]") {
+  const Dataset d = load_dataset(kData / "cycles");
+  const Experiment& tri = d.experiment("tri_p085k");
+  REQUIRE(tri.initial_density);
+  CHECK(tri.initial_density->form == InitialDensity::Form::PackingFraction);
+  CHECK(tri.initial_density->packing_fraction() == 0.53);
+  CHECK(tri.initial_density->packing_fraction_uncertainty() == 0.003);
+  CHECK(tri.initial_density->void_ratio() == Approx(1.0 / 0.53 - 1.0));
+  // The envelope: segment 0 up to the reversal, then the reloading segment's rows past it.
+  REQUIRE(tri.curve.size() == 7 + 14);
+  CHECK(tri.curve.axial_strain[6] == 0.003);
+  CHECK(tri.curve.axial_strain[7] == 0.0035);
+  for (std::size_t i = 1; i < tri.curve.size(); ++i) CHECK(tri.curve.axial_strain[i] > tri.curve.axial_strain[i - 1]);
+  REQUIRE(tri.curve.cycles.size() == 1);
+  const UnloadReloadCycle& c = tri.curve.cycles[0];
+  CHECK(c.reversal_strain == 0.003);
+  CHECK(c.reversal_stress_Pa == 161500.0);
+  CHECK(c.unloading.axial_strain == std::vector<double>{0.0029, 0.0028, 0.0027, 0.0026, 0.0025});
+  CHECK(c.reloading.axial_strain == std::vector<double>{0.0026, 0.0027, 0.0028, 0.0029, 0.003});
+  CHECK(c.lowest_strain() == 0.0025);
+  CHECK(c.amplitude() == Approx(0.0005));
+  CHECK_NOTHROW(validate_curve(tri.curve, "tri"));
+  // Its points, reversal first, and the modulus of the loop's axis (1e8 down, 0.95e8 up).
+  const CyclePoints p = cycle_points(c, tri.confining_pressure_Pa);
+  CHECK(p.axial_strain.size() == 11);
+  CHECK(p.deviator_Pa.front() == Approx(161500.0 - 85000.0));
+
+  const Experiment& rod = d.experiment("rod3_p040k");
+  REQUIRE(rod.initial_density);
+  CHECK(rod.initial_density->form == InitialDensity::Form::VoidRatio);
+  CHECK(rod.initial_density->packing_fraction() == Approx(1.0 / 1.95));
+  CHECK(rod.initial_density->packing_fraction_uncertainty() == Approx(0.02 / (1.95 * 1.95)));
+  CHECK(rod.curve.cycles.empty());
+  CHECK(rod.curve.has_volumetric_strain());
+}
+
+TEST_CASE("initial density and segment problems are reported with file, key, row and column", "[unit][calibration]") {
+  const fs::path dir = kData / "broken_prep";
+  const auto p = problems_of(dir);
+  const std::string m = (dir / "manifest.json").string() + ": ";
+  const std::string seg = (dir / "seg.csv").string();
+  INFO([&] { std::string s; for (const auto& x : p) s += x + "\n"; return s; }());
+  CHECK(p.size() == 12);
+  CHECK(has_problem(p, m + "experiments[0]:", "initial_packing_fraction or initial_void_ratio (e = 1/phi - 1), not both"));
+  CHECK(has_problem(p, m + "experiments[1].initial_packing_fraction:", "not a percentage"));
+  CHECK(has_problem(p, m + "experiments[1].initial_packing_fraction_uncertainty:", "< 0.1"));
+  CHECK(has_problem(p, m + "experiments[2].initial_packing_fraction_uncertainty:", "missing"));
+  CHECK(has_problem(p, m + "experiments[3].initial_void_ratio_uncertainty:", "given without initial_void_ratio"));
+  CHECK(has_problem(p, m + "experiments[4].initial_void_ratio_uncertainty:", "as a packing fraction"));
+  CHECK(has_problem(p, seg + ":2:3: segment:", "must be 0 in the first row"));
+  CHECK(has_problem(p, seg + ":5:3: segment:", "unloading segment 1 has 1 row, needs at least 2"));
+  CHECK(has_problem(p, seg + ":8:1: axial_strain:", "must decrease strictly in unloading segment 3 (row 7 has 0.002), got 0.0021"));
+  CHECK(has_problem(p, seg + ":11:3: segment:", "reloading segment 4 ends at strain 0.0019, not past its cycle's reversal strain 0.0021"));
+  CHECK(has_problem(p, seg + ":13:3: segment:", "must stay 5 or go to 6"));
+  CHECK(has_problem(p, seg + ":14:3: segment:", "whole number"));
+}
+
+TEST_CASE("write_dataset round-trips cycles and initial densities exactly", "[unit][calibration]") {
+  Dataset d = load_dataset(kData / "cycles");
+  d.experiments[0].curve.cycles[0].reloading.axial_stress_Pa[2] = 1.0 / 7.0 * 1e6;  // 17 digits
+  const fs::path dir = scratch("roundtrip_cycles");
+  write_dataset(dir, d);
+  const Dataset back = load_dataset(dir);
+  for (std::size_t i = 0; i < d.experiments.size(); ++i) {
+    const auto& x = d.experiments[i];
+    const auto& y = back.experiments[i];
+    CHECK(y.initial_density == x.initial_density);
+    CHECK(y.curve.axial_strain == x.curve.axial_strain);
+    CHECK(y.curve.axial_stress_Pa == x.curve.axial_stress_Pa);
+    REQUIRE(y.curve.cycles.size() == x.curve.cycles.size());
+    for (std::size_t k = 0; k < x.curve.cycles.size(); ++k) {
+      const auto &a = x.curve.cycles[k], &b = y.curve.cycles[k];
+      CHECK(b.reversal_strain == a.reversal_strain);
+      CHECK(b.reversal_stress_Pa == a.reversal_stress_Pa);
+      CHECK(b.unloading.axial_strain == a.unloading.axial_strain);
+      CHECK(b.unloading.axial_stress_Pa == a.unloading.axial_stress_Pa);
+      CHECK(b.reloading.axial_strain == a.reloading.axial_strain);
+      CHECK(b.reloading.axial_stress_Pa == a.reloading.axial_stress_Pa);
+    }
+  }
+  // The void ratio stays a void ratio in the manifest.
+  const auto manifest = io::read_json(dir / "manifest.json");
+  CHECK(manifest["experiments"][1].contains("initial_void_ratio"));
+  CHECK_FALSE(manifest["experiments"][1].contains("initial_packing_fraction"));
+  // A reversal that is not a point of the envelope cannot be written as segments.
+  Dataset bad = d;
+  bad.experiments[0].curve.cycles[0].reversal_strain = 0.00301;
+  CHECK_THROWS_WITH(write_dataset(scratch("refused_cycles"), bad), Catch::Contains("reversal_strain"));
+  fs::remove_all(dir);
+}

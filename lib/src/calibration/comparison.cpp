@@ -2,10 +2,14 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <cstdio>
+#include <iterator>
+#include <limits>
 #include <cmath>
 #include <numbers>
 #include <random>
 
+#include "granevo/calibration/preparation.hpp"
 #include "granevo/error.hpp"
 
 namespace granevo::calibration {
@@ -105,24 +109,113 @@ ScalarComparison compare_scalar(std::optional<double> measured, const std::vecto
   return s;
 }
 
-// Replaces every experiment's replicate sd of a scalar by the coefficient of variation
-// pooled over experiments (weights n - 1) times its own simulated mean.
-void pool_scalar_noise(std::vector<ExperimentComparison>& experiments, ScalarComparison ExperimentComparison::*member,
-                       double sample_factor) {
+// Replaces every scalar's replicate sd by the coefficient of variation pooled over them
+// (weights n - 1) times its own simulated mean.
+void pool_scalar_noise(const std::vector<ScalarComparison*>& scalars, double sample_factor) {
   double sum = 0.0, dof = 0.0;
-  for (const auto& e : experiments) {
-    const ScalarComparison& s = e.*member;
-    if (s.simulated.n < 2 || s.simulated.mean == 0.0) continue;
-    sum += (s.simulated.n - 1) * std::pow(s.simulated.sd / s.simulated.mean, 2);
-    dof += s.simulated.n - 1;
+  for (const ScalarComparison* s : scalars) {
+    if (s->simulated.n < 2 || s->simulated.mean == 0.0) continue;
+    sum += (s->simulated.n - 1) * std::pow(s->simulated.sd / s->simulated.mean, 2);
+    dof += s->simulated.n - 1;
   }
   if (!(dof > 0.0)) return;
   const double cv = std::sqrt(sum / dof);
-  for (auto& e : experiments) {
-    ScalarComparison& s = e.*member;
-    s.pooled_sd = cv * std::fabs(s.simulated.mean);
-    set_scalar_noise(s, *s.pooled_sd, sample_factor);
+  for (ScalarComparison* s : scalars) {
+    if (s->simulated.n == 0) continue;
+    s->pooled_sd = cv * std::fabs(s->simulated.mean);
+    set_scalar_noise(*s, *s->pooled_sd, sample_factor);
   }
+}
+
+void pool_scalar_noise(std::vector<ExperimentComparison>& experiments, ScalarComparison ExperimentComparison::*member,
+                       double sample_factor) {
+  std::vector<ScalarComparison*> scalars;
+  for (auto& e : experiments) scalars.push_back(&(e.*member));
+  pool_scalar_noise(scalars, sample_factor);
+}
+
+// The packing fraction's noise and z from a replicate sd (absolute, not relative).
+void set_packing_noise(PackingComparison& p, double replicate_sd, double sample_factor, double z_threshold) {
+  p.noise_sd.reset();
+  p.z.reset();
+  p.differs = false;
+  if (!p.measured || p.simulated.n == 0) return;
+  p.difference = p.simulated.mean - *p.measured;
+  const double k = static_cast<double>(p.simulated.n);
+  const double var = (p.simulated.n >= 2 ? replicate_sd * replicate_sd * (1.0 / k + sample_factor) : 0.0) +
+                     p.measured_uncertainty * p.measured_uncertainty;
+  if (!(var > 0.0)) return;
+  p.noise_sd = std::sqrt(var);
+  p.z = *p.difference / *p.noise_sd;
+  p.differs = std::fabs(*p.z) > z_threshold;
+}
+
+PackingComparison compare_packing(const Experiment& experiment, const SimulatedBand& band, double sample_factor,
+                                  double z_threshold) {
+  PackingComparison p;
+  std::vector<double> phi;
+  for (const auto& r : band.replicates)
+    if (r.initial_packing_fraction) phi.push_back(*r.initial_packing_fraction);
+  p.simulated = sample_stats(phi);
+  if (experiment.initial_density) {
+    p.measured = experiment.initial_density->packing_fraction();
+    p.measured_uncertainty = experiment.initial_density->packing_fraction_uncertainty();
+  }
+  set_packing_noise(p, p.simulated.sd, sample_factor, z_threshold);
+  return p;
+}
+
+// One measured cycle read on every replicate at the points all of them cover.
+struct CycleMatch {
+  std::vector<double> strain;                     // common points
+  std::vector<double> measured_q;
+  std::vector<std::vector<double>> replicate_q;  // per replicate, at the common points
+  int n_measured = 0;
+  std::string note;
+};
+
+CycleMatch match_cycle(const Experiment& experiment, const SimulatedBand& band, std::size_t k) {
+  CycleMatch m;
+  const UnloadReloadCycle& measured = experiment.curve.cycles.at(k);
+  const double sigma_c = experiment.confining_pressure_Pa;
+  const CyclePoints mp = cycle_points(measured, sigma_c);
+  m.n_measured = static_cast<int>(mp.axial_strain.size());
+  if (band.replicates.empty()) {
+    m.note = "no simulated replicate";
+    return m;
+  }
+  std::vector<CyclePoints> matched;
+  std::vector<std::vector<std::size_t>> kept;
+  for (const auto& r : band.replicates) {
+    if (r.cycles.size() <= k) {
+      m.note = "the simulation did not perform cycle " + std::to_string(k + 1) + " (a replicate has " +
+               std::to_string(r.cycles.size()) + ")";
+      return m;
+    }
+    std::vector<std::size_t> kp;
+    matched.push_back(match_cycle_points(r.cycles[k], measured, sigma_c, &kp));
+    kept.push_back(std::move(kp));
+  }
+  std::vector<std::size_t> common = kept.front();
+  for (std::size_t r = 1; r < kept.size(); ++r) {
+    std::vector<std::size_t> both;
+    std::set_intersection(common.begin(), common.end(), kept[r].begin(), kept[r].end(), std::back_inserter(both));
+    common = std::move(both);
+  }
+  for (std::size_t i : common) {
+    m.strain.push_back(mp.axial_strain[i]);
+    m.measured_q.push_back(mp.deviator_Pa[i]);
+  }
+  for (std::size_t r = 0; r < matched.size(); ++r) {
+    std::vector<double> q;
+    std::size_t j = 0;
+    for (std::size_t i : common) {
+      while (kept[r][j] != i) ++j;
+      q.push_back(matched[r].deviator_Pa[j]);
+    }
+    m.replicate_q.push_back(std::move(q));
+  }
+  return m;
 }
 
 }  // namespace
@@ -146,6 +239,12 @@ std::optional<double> least_squares_slope(const std::vector<double>& strain, con
     }
   if (!(sxx > 0.0)) return std::nullopt;
   return sxy / sxx;
+}
+
+std::optional<double> unload_reload_modulus(const std::vector<double>& strain, const std::vector<double>& q) {
+  if (strain.size() < 3 || q.size() != strain.size()) return std::nullopt;
+  const double inf = std::numeric_limits<double>::infinity();
+  return least_squares_slope(strain, q, -inf, inf);
 }
 
 ModulusEstimator least_squares_modulus(double lower, double upper) {
@@ -184,6 +283,9 @@ void ComparisonOptions::validate() const {
   if (!(misfit.variance_floor_rel > 0.0 && std::isfinite(misfit.variance_floor_rel)))
     throw InputError("comparison.misfit.variance_floor_rel", "must be finite and > 0", to_message(misfit.variance_floor_rel));
   if (noise_draws < 0) throw InputError("comparison.noise_draws", "must be >= 0", std::to_string(noise_draws));
+  if (!(packing_z_threshold > 0.0))
+    throw InputError("comparison.packing_z_threshold", "must be > 0", to_message(packing_z_threshold));
+  if (min_cycle_points < 3) throw InputError("comparison.min_cycle_points", "must be >= 3", std::to_string(min_cycle_points));
 }
 
 namespace {
@@ -221,12 +323,43 @@ MisfitFeatures misfit_features(const Experiment& experiment, const SimulatedBand
   if (vol)
     for (const auto& b : bins) features.push_back({false, &b});
   const auto nf = static_cast<Eigen::Index>(features.size());
+  // One feature per measured cycle that every replicate performed: its unload-reload modulus.
+  struct CycleFeature {
+    std::size_t index;
+    CycleMatch match;
+    double measured;
+    std::vector<double> replicate;
+    double measurement_var;
+  };
+  std::vector<CycleFeature> cycles;
+  if (options.use_unload_reload)
+    for (std::size_t c = 0; c < experiment.curve.cycles.size(); ++c) {
+      CycleFeature f{c, match_cycle(experiment, band, c), 0.0, {}, 0.0};
+      const auto measured = unload_reload_modulus(f.match.strain, f.match.measured_q);
+      if (!measured || k < 1) continue;
+      f.measured = *measured;
+      bool all = true;
+      for (const auto& q : f.match.replicate_q) {
+        const auto v = unload_reload_modulus(f.match.strain, q);
+        if (!v) all = false;
+        else f.replicate.push_back(*v);
+      }
+      if (!all) continue;
+      // Variance of a least-squares slope under independent reading noise: sigma^2 / Sxx.
+      const double sigma = experiment.stress_uncertainty_Pa;
+      double mx = 0.0, sxx = 0.0;
+      for (double x : f.match.strain) mx += x / static_cast<double>(f.match.strain.size());
+      for (double x : f.match.strain) sxx += (x - mx) * (x - mx);
+      f.measurement_var = sxx > 0.0 ? sigma * sigma / sxx : 0.0;
+      cycles.push_back(std::move(f));
+    }
+  const auto nc = static_cast<Eigen::Index>(cycles.size());
 
-  out.samples.resize(k, nf);
-  out.residual.resize(nf);
-  out.scale.resize(nf);
-  out.measurement_var.resize(nf);
-  out.floor_var.resize(nf);
+  out.samples.resize(k, nf + nc);
+  out.residual.resize(nf + nc);
+  out.scale.resize(nf + nc);
+  out.measurement_var.resize(nf + nc);
+  out.floor_var.resize(nf + nc);
   const double stress_scale = std::max(rms(meas_q), 1e-12 * sigma_c);
   const double vol_scale = vol ? std::max(rms(meas_v), 1e-4) : 1.0;
   double sim_rms[2] = {0.0, 0.0};
@@ -268,6 +401,29 @@ MisfitFeatures misfit_features(const Experiment& experiment, const SimulatedBand
     out.scale(f) = features[static_cast<std::size_t>(f)].stress
                        ? std::max(std::hypot(out.samples.col(f).mean(), options.pooling_scale_floor * stress_rms), 1e-300)
                        : vol_rms;
+  }
+  // Cycle features: pooled relative to the simulated modulus (positive, scatter roughly
+  // proportional to it).
+  for (Eigen::Index c = 0; c < nc; ++c) {
+    const CycleFeature& cf = cycles[static_cast<std::size_t>(c)];
+    const Eigen::Index f = nf + c;
+    for (int r = 0; r < k; ++r) out.samples(r, f) = cf.replicate[static_cast<std::size_t>(r)];
+    const double simulated = out.samples.col(f).mean();
+    out.residual(f) = simulated - cf.measured;
+    out.measurement_var(f) = cf.measurement_var;
+    const double fl = options.variance_floor_rel * std::fabs(cf.measured);
+    out.floor_var(f) = std::max(fl * fl, 1e-300);
+    out.scale(f) = std::max(std::fabs(simulated), 1e-300);
+    out.keys.push_back("unload_reload_modulus:" + std::to_string(cf.index));
+    const UnloadReloadCycle& mc = experiment.curve.cycles[cf.index];
+    MisfitBin mb;
+    mb.observable = "unload_reload_modulus";
+    mb.lower = mb.upper = mb.strain_mean = mc.reversal_strain;
+    mb.n_points = static_cast<int>(cf.match.strain.size());
+    mb.measured = cf.measured;
+    mb.simulated = simulated;
+    mb.residual = out.residual(f);
+    out.bins.push_back(mb);
   }
   return out;
 }
@@ -526,6 +682,32 @@ ExperimentComparison compare_experiment(const Experiment& experiment, const Simu
                             sample_factor);
   out.peak_at_end = std::max_element(meas_q.begin(), meas_q.end()) == meas_q.end() - 1;
 
+  out.packing = compare_packing(experiment, band, sample_factor, options.packing_z_threshold);
+  for (std::size_t k = 0; k < experiment.curve.cycles.size(); ++k) {
+    const UnloadReloadCycle& mc = experiment.curve.cycles[k];
+    CycleComparison cc;
+    cc.index = static_cast<int>(k);
+    cc.reversal_strain = mc.reversal_strain;
+    cc.amplitude = mc.amplitude();
+    const CycleMatch m = match_cycle(experiment, band, k);
+    cc.n_points_measured = m.n_measured;
+    cc.n_points_compared = static_cast<int>(m.strain.size());
+    cc.note = m.note;
+    if (cc.note.empty() && cc.n_points_compared < options.min_cycle_points)
+      cc.note = std::to_string(cc.n_points_compared) + " of " + std::to_string(cc.n_points_measured) +
+                " measured points lie on every simulated cycle, need " + std::to_string(options.min_cycle_points);
+    if (cc.note.empty()) {
+      std::vector<double> values;
+      for (const auto& q : m.replicate_q)
+        if (auto v = unload_reload_modulus(m.strain, q)) values.push_back(*v);
+      auto estimate = [&](const std::vector<double>& q) { return unload_reload_modulus(m.strain, q); };
+      cc.modulus = compare_scalar(estimate(m.measured_q), values,
+                                  noise_sd(m.measured_q, sigma_meas, options.noise_draws, estimate), sample_factor);
+      if (!cc.modulus.rel_error) cc.note = "no unload-reload modulus (too few points or no strain spread)";
+    }
+    out.cycles.push_back(std::move(cc));
+  }
+
   out.misfit = experiment_misfit(experiment, band, options.misfit);
   return out;
 }
@@ -569,13 +751,109 @@ DatasetComparison compare_dataset(const Dataset& dataset, const std::vector<Simu
     sum += out.experiments.back().stress_rmse_rel * out.experiments.back().stress_rmse_rel;
   }
   if (!bands.empty()) out.stress_rmse_rel = std::sqrt(sum / static_cast<double>(bands.size()));
+  const double c = options.misfit.measured_sample_variance_factor;
   if (options.misfit.pool_across_experiments) {
-    pool_scalar_noise(out.experiments, &ExperimentComparison::modulus, options.misfit.measured_sample_variance_factor);
-    pool_scalar_noise(out.experiments, &ExperimentComparison::peak, options.misfit.measured_sample_variance_factor);
+    pool_scalar_noise(out.experiments, &ExperimentComparison::modulus, c);
+    pool_scalar_noise(out.experiments, &ExperimentComparison::peak, c);
+    std::vector<ScalarComparison*> cycles;
+    for (auto& e : out.experiments)
+      for (auto& cc : e.cycles)
+        if (cc.compared()) cycles.push_back(&cc.modulus);
+    pool_scalar_noise(cycles, c);
+    // The packing fraction's scatter is pooled in absolute terms (it is similar for every
+    // shape and pressure, a few thousandths at 300 clumps).
+    double sum = 0.0, dof = 0.0;
+    for (const auto& e : out.experiments)
+      if (e.packing.simulated.n >= 2) sum += (e.packing.simulated.n - 1) * e.packing.simulated.sd * e.packing.simulated.sd,
+                                      dof += e.packing.simulated.n - 1;
+    if (dof > 0.0)
+      for (auto& e : out.experiments) {
+        if (e.packing.simulated.n == 0) continue;
+        e.packing.pooled_sd = std::sqrt(sum / dof);
+        set_packing_noise(e.packing, *e.packing.pooled_sd, c, options.packing_z_threshold);
+      }
   }
+  {
+    double sum = 0.0;
+    int n = 0;
+    for (const auto& e : out.experiments)
+      for (const auto& cc : e.cycles)
+        if (cc.compared()) sum += *cc.modulus.rel_error * *cc.modulus.rel_error, ++n;
+    if (n > 0) out.unload_reload_rel_error_rms = std::sqrt(sum / n);
+  }
+  out.preparation = check_preparation(dataset, out.experiments, options.packing_z_threshold);
   const std::vector<Misfit> misfits = dataset_misfits(dataset, bands, options.misfit, reference_noise, &out.noise);
   for (std::size_t i = 0; i < misfits.size(); ++i) out.experiments[i].misfit = misfits[i];
   out.misfit = combine_misfits(out.experiments);
+  return out;
+}
+
+PreparationCheck check_preparation(const Dataset& dataset, const std::vector<ExperimentComparison>& experiments,
+                                   double z_threshold) {
+  PreparationCheck check;
+  const ExperimentComparison* worst = nullptr;
+  for (const auto& e : experiments) {
+    if (!e.packing.z) continue;
+    ++check.n_measured;
+    check.chi2 += *e.packing.z * *e.packing.z;
+    if (std::fabs(*e.packing.z) > z_threshold) ++check.n_differ;
+    if (!worst || std::fabs(*e.packing.z) > std::fabs(*worst->packing.z)) worst = &e;
+  }
+  if (check.n_measured == 0) return check;
+  check.p_value = chi_square_survival(check.chi2, check.n_measured);
+  check.differs = check.n_differ > 0;
+  auto f3 = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.3f", v);
+    return std::string(buf);
+  };
+  auto g = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.2g", v);
+    return std::string(buf);
+  };
+  auto where = [&](const ExperimentComparison& e) {
+    std::string shape = e.id;
+    for (const auto& x : dataset.experiments)
+      if (x.id == e.id) shape = shape_words(x.shape);
+    char buf[64];
+    std::snprintf(buf, sizeof buf, " at %.3g kPa", e.confining_pressure_Pa / 1e3);
+    return shape + buf;
+  };
+  const PackingComparison& w = worst->packing;
+  const std::string numbers = "measured phi " + f3(*w.measured) + " +- " + f3(w.measured_uncertainty) + ", simulated " +
+                              f3(w.simulated.mean) + " +- " + f3(w.pooled_sd.value_or(w.simulated.sd)) + " (" +
+                              where(*worst) + ", " + worst->id + ", z = " + g(*w.z) + ")";
+  if (check.differs) {
+    check.statement = "the sample preparation differs: " + numbers;
+    if (check.n_differ > 1)
+      check.statement += "; " + std::to_string(check.n_differ) + " of " + std::to_string(check.n_measured) +
+                         " experiments differ beyond " + g(z_threshold) + " sigma";
+    check.statement += ". Match it (the model's preparation.target_packing_fraction, or compare --match-packing) "
+                       "before reading the errors below: a denser or looser packing changes stiffness, strength and "
+                       "dilation as much as a missing physical effect would";
+  } else {
+    check.statement = "the initial packing fraction matches the measurement in " +
+                      (check.n_measured == 1 ? std::string("the experiment") : "all " + std::to_string(check.n_measured) + " experiments") +
+                      " within " + g(z_threshold) + " sigma (largest difference: " + numbers + ")";
+  }
+  return check;
+}
+
+std::vector<PackingShift> packing_shift(const DatasetComparison& a, const DatasetComparison& b) {
+  std::vector<PackingShift> out;
+  for (const auto& ea : a.experiments)
+    for (const auto& eb : b.experiments) {
+      if (ea.id != eb.id || ea.packing.simulated.n == 0 || eb.packing.simulated.n == 0) continue;
+      PackingShift s;
+      s.id = ea.id;
+      s.shift = eb.packing.simulated.mean - ea.packing.simulated.mean;
+      const double sa = ea.packing.pooled_sd.value_or(ea.packing.simulated.sd);
+      const double sb = eb.packing.pooled_sd.value_or(eb.packing.simulated.sd);
+      s.se = std::sqrt(sa * sa / ea.packing.simulated.n + sb * sb / eb.packing.simulated.n);
+      s.z = s.se > 0.0 ? s.shift / s.se : 0.0;
+      out.push_back(s);
+    }
   return out;
 }
 
@@ -636,9 +914,40 @@ json to_json(const Misfit& m) {
   return j;
 }
 
+json to_json(const PackingComparison& p) {
+  return {{"measured", opt(p.measured)},
+          {"measured_uncertainty", p.measured ? json(p.measured_uncertainty) : json(nullptr)},
+          {"simulated_mean", p.simulated.n ? json(p.simulated.mean) : json(nullptr)},
+          {"simulated_sd", p.simulated.n >= 2 ? json(p.simulated.sd) : json(nullptr)},
+          {"simulated_n", p.simulated.n},
+          {"pooled_sd", opt(p.pooled_sd)},
+          {"difference", opt(p.difference)},
+          {"noise_sd", opt(p.noise_sd)},
+          {"z", opt(p.z)},
+          {"differs", p.differs}};
+}
+
+json to_json(const CycleComparison& c) {
+  return {{"index", c.index},
+          {"reversal_strain", c.reversal_strain},
+          {"amplitude", c.amplitude},
+          {"n_points_measured", c.n_points_measured},
+          {"n_points_compared", c.n_points_compared},
+          {"modulus_rel_error", opt(c.modulus.rel_error)},
+          {"modulus", to_json(c.modulus)},
+          {"note", c.note}};
+}
+
+json to_json(const PreparationCheck& c) {
+  return {{"n_measured", c.n_measured}, {"n_differ", c.n_differ}, {"chi2", c.chi2},
+          {"p_value", c.p_value},       {"differs", c.differs},   {"statement", c.statement}};
+}
+
 json to_json(const ExperimentComparison& c) {
   json windows = json::array();
   for (const auto& w : c.windows) windows.push_back(to_json(w));
+  json cycles = json::array();
+  for (const auto& x : c.cycles) cycles.push_back(to_json(x));
   return {{"id", c.id},
           {"confining_pressure_Pa", c.confining_pressure_Pa},
           {"n_replicates", c.n_replicates},
@@ -658,6 +967,8 @@ json to_json(const ExperimentComparison& c) {
           {"volumetric_rmse", opt(c.volumetric_rmse)},
           {"volumetric_bias", opt(c.volumetric_bias)},
           {"windows", windows},
+          {"initial_packing_fraction", to_json(c.packing)},
+          {"unload_reload", cycles},
           {"misfit", to_json(c.misfit)}};
 }
 
@@ -665,6 +976,8 @@ json to_json(const DatasetComparison& c) {
   json experiments = json::array();
   for (const auto& e : c.experiments) experiments.push_back(to_json(e));
   json j = {{"stress_rmse_rel", c.stress_rmse_rel}};
+  j["preparation"] = to_json(c.preparation);
+  j["unload_reload_rel_error_rms"] = opt(c.unload_reload_rel_error_rms);
   j["misfit"] = to_json(c.misfit);
   j["experiments"] = experiments;
   return j;

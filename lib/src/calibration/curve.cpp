@@ -32,6 +32,99 @@ void validate_curve(const Curve& curve, const std::string& where) {
                        "must increase strictly (previous " + to_message(curve.axial_strain[i - 1]) + ")",
                        to_message(curve.axial_strain[i]));
   }
+  for (std::size_t k = 0; k < curve.cycles.size(); ++k) {
+    const UnloadReloadCycle& c = curve.cycles[k];
+    const std::string at = where + ".cycles[" + std::to_string(k) + "]";
+    if (!std::isfinite(c.reversal_strain) || !std::isfinite(c.reversal_stress_Pa))
+      throw InputError(at + ".reversal", "must be finite", to_message(c.reversal_strain) + ", " + to_message(c.reversal_stress_Pa));
+    if (n == 0 || c.reversal_strain < curve.axial_strain.front() || c.reversal_strain > curve.axial_strain.back())
+      throw InputError(at + ".reversal_strain", "must lie on the loading envelope",
+                       to_message(c.reversal_strain));
+    if (k > 0 && !(c.reversal_strain > curve.cycles[k - 1].reversal_strain))
+      throw InputError(at + ".reversal_strain",
+                       "must be above the previous cycle's (" + to_message(curve.cycles[k - 1].reversal_strain) + ")",
+                       to_message(c.reversal_strain));
+    auto check_branch = [&](const CurveBranch& b, const std::string& name, bool decreasing) {
+      const std::size_t m = b.axial_strain.size();
+      if (b.axial_stress_Pa.size() != m || (!b.volumetric_strain.empty() && b.volumetric_strain.size() != m))
+        throw InputError(at + "." + name, "must have one stress (and volumetric strain) per strain", std::to_string(m));
+      for (std::size_t i = 0; i < m; ++i) {
+        if (!std::isfinite(b.axial_strain[i]) || !std::isfinite(b.axial_stress_Pa[i]) ||
+            (!b.volumetric_strain.empty() && !std::isfinite(b.volumetric_strain[i])))
+          throw InputError(at + "." + name + "[" + std::to_string(i) + "]", "must be finite", to_message(b.axial_strain[i]));
+        if (i > 0 && (decreasing ? !(b.axial_strain[i] < b.axial_strain[i - 1]) : !(b.axial_strain[i] > b.axial_strain[i - 1])))
+          throw InputError(at + "." + name + ".axial_strain[" + std::to_string(i) + "]",
+                           std::string("must ") + (decreasing ? "decrease" : "increase") + " strictly (previous " +
+                               to_message(b.axial_strain[i - 1]) + ")",
+                           to_message(b.axial_strain[i]));
+      }
+    };
+    check_branch(c.unloading, "unloading", true);
+    check_branch(c.reloading, "reloading", false);
+    if (c.unloading.empty()) throw InputError(at + ".unloading", "needs at least one point", "none");
+    if (!(c.unloading.axial_strain.front() < c.reversal_strain))
+      throw InputError(at + ".unloading.axial_strain[0]", "must be below the reversal strain " + to_message(c.reversal_strain),
+                       to_message(c.unloading.axial_strain.front()));
+    if (!c.reloading.empty()) {
+      if (!(c.reloading.axial_strain.front() > c.lowest_strain()))
+        throw InputError(at + ".reloading.axial_strain[0]", "must be above the unloading's lowest strain " + to_message(c.lowest_strain()),
+                         to_message(c.reloading.axial_strain.front()));
+      if (c.reloading.axial_strain.back() > c.reversal_strain)
+        throw InputError(at + ".reloading.axial_strain", "must end at or below the reversal strain " + to_message(c.reversal_strain) +
+                                                             " (points beyond it belong to the loading envelope)",
+                         to_message(c.reloading.axial_strain.back()));
+    }
+  }
+  if (curve.initial_packing_fraction && !(*curve.initial_packing_fraction > 0.0 && *curve.initial_packing_fraction < 1.0))
+    throw InputError(where + ".initial_packing_fraction", "must be in (0, 1)", to_message(*curve.initial_packing_fraction));
+}
+
+double UnloadReloadCycle::lowest_strain() const { return unloading.empty() ? reversal_strain : unloading.axial_strain.back(); }
+
+CyclePoints cycle_points(const UnloadReloadCycle& c, double sigma_c) {
+  CyclePoints p;
+  p.axial_strain.push_back(c.reversal_strain);
+  p.deviator_Pa.push_back(c.reversal_stress_Pa - sigma_c);
+  for (const CurveBranch* b : {&c.unloading, &c.reloading})
+    for (std::size_t i = 0; i < b->size(); ++i) {
+      p.axial_strain.push_back(b->axial_strain[i]);
+      p.deviator_Pa.push_back(b->axial_stress_Pa[i] - sigma_c);
+    }
+  return p;
+}
+
+CyclePoints match_cycle_points(const UnloadReloadCycle& other, const UnloadReloadCycle& reference, double sigma_c,
+                               std::vector<std::size_t>* kept) {
+  // other's unloading path (reversal first) with increasing strain, for interpolate().
+  std::vector<double> ux{other.reversal_strain}, uy{other.reversal_stress_Pa};
+  ux.insert(ux.end(), other.unloading.axial_strain.begin(), other.unloading.axial_strain.end());
+  uy.insert(uy.end(), other.unloading.axial_stress_Pa.begin(), other.unloading.axial_stress_Pa.end());
+  std::reverse(ux.begin(), ux.end());
+  std::reverse(uy.begin(), uy.end());
+  CyclePoints out;
+  if (kept) kept->clear();
+  std::size_t index = 0;
+  auto add = [&](double strain, const std::vector<double>& x, const std::vector<double>& y) {
+    if (const auto v = interpolate(x, y, strain)) {
+      out.axial_strain.push_back(strain);
+      out.deviator_Pa.push_back(*v - sigma_c);
+      if (kept) kept->push_back(index);
+    }
+    ++index;
+  };
+  // other's reloading path, from the bottom of its unloading.
+  std::vector<double> rx, ry;
+  if (!other.unloading.empty()) {
+    rx.push_back(other.unloading.axial_strain.back());
+    ry.push_back(other.unloading.axial_stress_Pa.back());
+  }
+  rx.insert(rx.end(), other.reloading.axial_strain.begin(), other.reloading.axial_strain.end());
+  ry.insert(ry.end(), other.reloading.axial_stress_Pa.begin(), other.reloading.axial_stress_Pa.end());
+  if (other.reloading.empty()) rx.clear(), ry.clear();
+  add(reference.reversal_strain, ux, uy);
+  for (double e : reference.unloading.axial_strain) add(e, ux, uy);
+  for (double e : reference.reloading.axial_strain) add(e, rx, ry);
+  return out;
 }
 
 std::optional<double> interpolate(const std::vector<double>& x, const std::vector<double>& y, double at) {
@@ -55,6 +148,8 @@ Curve resample(const Curve& curve, const std::vector<double>& strains, std::vect
       out.volumetric_strain.push_back(*interpolate(curve.axial_strain, curve.volumetric_strain, strains[i]));
     if (kept) kept->push_back(i);
   }
+  out.cycles = curve.cycles;
+  out.initial_packing_fraction = curve.initial_packing_fraction;
   return out;
 }
 
@@ -68,7 +163,13 @@ double SimulatedBand::stress_se_Pa(std::size_t i) const {
   return replicates.empty() ? 0.0 : stress_sd_Pa.at(i) / std::sqrt(static_cast<double>(replicates.size()));
 }
 
-Curve SimulatedBand::mean_curve() const { return {axial_strain, stress_mean_Pa, volumetric_mean}; }
+Curve SimulatedBand::mean_curve() const {
+  Curve c;
+  c.axial_strain = axial_strain;
+  c.axial_stress_Pa = stress_mean_Pa;
+  c.volumetric_strain = volumetric_mean;
+  return c;
+}
 
 SimulatedBand make_band(const std::vector<Curve>& replicates, const std::vector<double>& strain_grid) {
   if (replicates.empty()) throw InputError("make_band.replicates", "needs at least one replicate curve", "none");

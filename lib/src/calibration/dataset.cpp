@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
@@ -26,9 +27,13 @@ const std::vector<std::string> kExperimentKeys = {"id",
                                                   "file",
                                                   "stress_uncertainty_Pa",
                                                   "volumetric_strain_uncertainty",
+                                                  "initial_packing_fraction",
+                                                  "initial_packing_fraction_uncertainty",
+                                                  "initial_void_ratio",
+                                                  "initial_void_ratio_uncertainty",
                                                   "notes"};
 const std::vector<std::string> kShapeKeys = {"sphere_radius_m", "centers_m", "angles"};
-const std::vector<std::string> kColumns = {"axial_strain", "axial_stress_Pa", "volumetric_strain"};
+const std::vector<std::string> kColumns = {"axial_strain", "axial_stress_Pa", "volumetric_strain", "segment"};
 constexpr double kUserContactTolerance = 1e-6;
 
 std::string join(const std::vector<std::string>& items) {
@@ -203,6 +208,63 @@ std::optional<geometry::Cluster> parse_shape(ManifestChecker& check, const json&
   return cluster;
 }
 
+// initial_packing_fraction / initial_void_ratio with its uncertainty (one of the two forms).
+std::optional<InitialDensity> parse_initial_density(ManifestChecker& check, const json& e, const std::string& where) {
+  const DatasetLimits& limits = check.limits();
+  const bool has_phi = e.contains("initial_packing_fraction"), has_e = e.contains("initial_void_ratio");
+  for (const std::string form : {"initial_packing_fraction", "initial_void_ratio"})
+    if (e.contains(form + "_uncertainty") && !e.contains(form))
+      check.problem(where + "." + form + "_uncertainty", "given without " + form, &e.at(form + "_uncertainty"));
+  if (has_phi && has_e) {
+    check.problem(where, "give initial_packing_fraction or initial_void_ratio (e = 1/phi - 1), not both");
+    return std::nullopt;
+  }
+  if (!has_phi && !has_e) return std::nullopt;
+  const std::string key = has_phi ? "initial_packing_fraction" : "initial_void_ratio";
+  const auto value = check.number(e, where, key, true);
+  const auto sd = [&]() -> std::optional<double> {
+    if (!e.contains(key + "_uncertainty")) {
+      check.problem(where + "." + key + "_uncertainty",
+                    "missing: the one-sigma uncertainty of the measured " + std::string(has_phi ? "packing fraction" : "void ratio") +
+                        " (e.g. from the mass and volume measurements)");
+      return std::nullopt;
+    }
+    return check.number(e, where, key + "_uncertainty", true);
+  }();
+  bool ok = value && sd;
+  const double phi_lo = limits.min_packing_fraction, phi_hi = limits.max_packing_fraction;
+  if (value && has_phi && !(*value >= phi_lo && *value <= phi_hi)) {
+    check.problem(where + "." + key,
+                  "must be in [" + shortest(phi_lo) + ", " + shortest(phi_hi) +
+                      "] (solid volume / sample volume, a fraction: not a percentage, not the porosity 1 - phi)",
+                  &e.at(key));
+    ok = false;
+  }
+  const double e_lo = 1.0 / phi_hi - 1.0, e_hi = 1.0 / phi_lo - 1.0;
+  if (value && !has_phi && !(*value >= e_lo && *value <= e_hi)) {
+    check.problem(where + "." + key,
+                  "must be in [" + shortest(e_lo) + ", " + shortest(e_hi) + "] (void volume / solid volume; packing fraction " +
+                      shortest(phi_lo) + "-" + shortest(phi_hi) + ")",
+                  &e.at(key));
+    ok = false;
+  }
+  if (sd) {
+    // The uncertainty as a packing fraction (sigma_phi = sigma_e / (1 + e)^2).
+    const double scale = has_phi || !value ? 1.0 : 1.0 / ((1.0 + *value) * (1.0 + *value));
+    const double max_sd = limits.max_packing_fraction_uncertainty;
+    if (!(*sd >= 0.0 && *sd * scale < max_sd)) {
+      check.problem(where + "." + key + "_uncertainty",
+                    "must be >= 0 (one sigma) and " +
+                        std::string(has_phi ? "< " + shortest(max_sd)
+                                            : "below " + shortest(max_sd) + " as a packing fraction (sigma_e / (1 + e)^2)"),
+                    &e.at(key + "_uncertainty"));
+      ok = false;
+    }
+  }
+  if (!ok) return std::nullopt;
+  return has_phi ? InitialDensity::from_packing_fraction(*value, *sd) : InitialDensity::from_void_ratio(*value, *sd);
+}
+
 struct ParsedManifest {
   Dataset dataset;
   std::vector<bool> file_ok;  // the experiment names a usable file
@@ -297,11 +359,54 @@ ParsedManifest parse_manifest(const json& manifest, const std::string& display, 
                       &e.at("volumetric_strain_uncertainty"));
       x.volumetric_strain_uncertainty = *u;
     }
+    x.initial_density = parse_initial_density(check, e, where);
     if (auto notes = check.string(e, where, "notes", false)) x.notes = *notes;
     out.dataset.experiments.push_back(std::move(x));
     out.file_ok.push_back(file_ok);
   }
   return out;
+}
+
+// One accepted CSV row, in file order.
+struct CsvRow {
+  double strain, stress, volumetric;
+  long segment;
+};
+
+// The envelope and the cycles of rows in time order: a row of a loading (even) segment whose
+// strain exceeds every earlier strain is on the envelope; other loading rows are a cycle's
+// reloading; unloading (odd) rows are a cycle's unloading, whose reversal is the row before it.
+Curve curve_from_rows(const std::vector<CsvRow>& rows, bool volumetric) {
+  Curve c;
+  double max_strain = -std::numeric_limits<double>::infinity();
+  long previous_segment = 0;
+  const CsvRow* previous = nullptr;
+  auto push = [volumetric](std::vector<double>& x, std::vector<double>& y, std::vector<double>& v, const CsvRow& r) {
+    x.push_back(r.strain);
+    y.push_back(r.stress);
+    if (volumetric) v.push_back(r.volumetric);
+  };
+  for (const CsvRow& r : rows) {
+    if (r.segment % 2 == 1) {
+      if (r.segment != previous_segment || c.cycles.empty()) {
+        UnloadReloadCycle cycle;
+        cycle.reversal_strain = previous ? previous->strain : r.strain;
+        cycle.reversal_stress_Pa = previous ? previous->stress : r.stress;
+        c.cycles.push_back(std::move(cycle));
+      }
+      auto& b = c.cycles.back().unloading;
+      push(b.axial_strain, b.axial_stress_Pa, b.volumetric_strain, r);
+    } else if (r.strain > max_strain) {
+      push(c.axial_strain, c.axial_stress_Pa, c.volumetric_strain, r);
+    } else if (!c.cycles.empty()) {
+      auto& b = c.cycles.back().reloading;
+      push(b.axial_strain, b.axial_stress_Pa, b.volumetric_strain, r);
+    }
+    max_strain = std::max(max_strain, r.strain);
+    previous_segment = r.segment;
+    previous = &r;
+  }
+  return c;
 }
 
 std::string experiment_csv_text(const Curve& curve) {
@@ -318,6 +423,20 @@ void check_volumetric_uncertainty(const Experiment& x, std::size_t i, const std:
 }
 
 }  // namespace
+
+InitialDensity InitialDensity::from_packing_fraction(double phi, double uncertainty) {
+  return {Form::PackingFraction, phi, uncertainty};
+}
+
+InitialDensity InitialDensity::from_void_ratio(double e, double uncertainty) { return {Form::VoidRatio, e, uncertainty}; }
+
+double InitialDensity::packing_fraction() const { return form == Form::PackingFraction ? value : 1.0 / (1.0 + value); }
+
+double InitialDensity::packing_fraction_uncertainty() const {
+  return form == Form::PackingFraction ? uncertainty : uncertainty / ((1.0 + value) * (1.0 + value));
+}
+
+double InitialDensity::void_ratio() const { return form == Form::VoidRatio ? value : 1.0 / value - 1.0; }
 
 const Experiment& Dataset::experiment(const std::string& id) const {
   for (const auto& e : experiments)
@@ -376,8 +495,27 @@ Curve parse_curve_csv(const std::string& text, const std::string& display, doubl
   const bool has_vol = column.count("volumetric_strain") > 0;
   const std::size_t c_vol = has_vol ? column.at("volumetric_strain") : 0;
 
+  const bool has_segment = column.count("segment") > 0;
+  const std::size_t c_segment = has_segment ? column.at("segment") : 0;
+
   std::size_t rows = 0;
   std::optional<std::pair<std::size_t, double>> previous_strain;  // (row, value)
+  // Segments: the previous row's segment, the largest strain so far, and that largest strain
+  // when the current segment began (a reloading segment must get past it).
+  std::optional<long> previous_segment;
+  double max_strain = -1.0, max_at_segment_start = -1.0;
+  std::size_t segment_rows = 0, segment_first_row = 0;
+  std::vector<CsvRow> accepted;
+  auto segment_name = [](long k) {
+    return k == 0 ? std::string("loading segment 0") : (k % 2 ? "unloading segment " : "reloading segment ") + std::to_string(k);
+  };
+  auto close_segment = [&] {
+    // An unloading segment needs enough rows for a slope.
+    if (previous_segment && *previous_segment % 2 == 1 && segment_rows < static_cast<std::size_t>(limits.min_unloading_rows))
+      problems.push_back(at(segment_first_row, c_segment + 1) + "segment: " + segment_name(*previous_segment) + " has " +
+                         std::to_string(segment_rows) + " row" + (segment_rows == 1 ? "" : "s") + ", needs at least " +
+                         std::to_string(limits.min_unloading_rows) + " (the unload-reload modulus is a slope)");
+  };
   for (std::size_t li = 1; li < lines.size(); ++li) {
     const std::size_t row = li + 1;
     if (trim(lines[li]).empty()) continue;
@@ -416,6 +554,51 @@ Curve parse_curve_csv(const std::string& text, const std::string& display, doubl
       }
       values[c] = v;
     }
+    // The segment first: it decides which way the strain must go.
+    long segment = previous_segment.value_or(0);
+    bool segment_known = true;  // an invalid segment cell says nothing about the strain's direction
+    if (has_segment) {
+      segment_known = false;
+      if (auto v = values[c_segment]) {
+        const std::string pre = at(row, c_segment + 1) + "segment: ";
+        if (!(*v >= 0.0 && *v == std::floor(*v) && *v < 1e6)) {
+          problems.push_back(pre + "must be a whole number >= 0 (0 loading, 1 unloading, 2 reloading, 3 unloading, ...), got " +
+                             cells[c_segment]);
+          row_ok = false;
+        } else {
+          const long k = static_cast<long>(*v);
+          if (!previous_segment && k != 0) {
+            problems.push_back(pre + "must be 0 in the first row (the test starts on the loading path), got " + cells[c_segment]);
+            row_ok = false;
+          } else if (previous_segment && k != *previous_segment && k != *previous_segment + 1) {
+            problems.push_back(pre + "must stay " + std::to_string(*previous_segment) + " or go to " +
+                               std::to_string(*previous_segment + 1) +
+                               " (segments follow one another: loading 0, unloading 1, reloading 2, ...), got " + cells[c_segment]);
+            row_ok = false;
+          } else {
+            if (previous_segment && k != *previous_segment) {
+              close_segment();
+              // A new unloading: the reloading before it must have got back past its reversal.
+              if (k % 2 == 1 && k >= 3 && !(max_strain > max_at_segment_start))
+                problems.push_back(pre + segment_name(k - 1) + " ends at strain " + shortest(previous_strain ? previous_strain->second : 0.0) +
+                                   ", not past its cycle's reversal strain " + shortest(max_at_segment_start) +
+                                   ": reload past the reversal before unloading again");
+              max_at_segment_start = max_strain;
+              segment_rows = 0;
+              segment_first_row = row;
+            }
+            if (!previous_segment) segment_first_row = row;
+            segment = k;
+            previous_segment = k;
+            segment_known = true;
+            ++segment_rows;
+          }
+        }
+      } else {
+        row_ok = false;
+      }
+    }
+    const bool unloading = segment % 2 == 1;
     if (auto strain = values[c_strain]) {
       const double s = *strain;
       const std::string pre = at(row, c_strain + 1) + "axial_strain: ";
@@ -427,12 +610,15 @@ Curve parse_curve_csv(const std::string& text, const std::string& display, doubl
                            " (a strain, not a percentage), got " + cells[c_strain]);
         row_ok = false;
       }
-      if (previous_strain && !(s > previous_strain->second)) {
-        problems.push_back(pre + "must increase strictly (row " + std::to_string(previous_strain->first) + " has " +
-                           shortest(previous_strain->second) + "), got " + cells[c_strain]);
+      if (segment_known && previous_strain && (unloading ? !(s < previous_strain->second) : !(s > previous_strain->second))) {
+        problems.push_back(pre + "must " + (unloading ? "decrease" : "increase") + " strictly" +
+                           (has_segment ? " in " + segment_name(segment) : std::string()) + " (row " +
+                           std::to_string(previous_strain->first) + " has " + shortest(previous_strain->second) + "), got " +
+                           cells[c_strain]);
         row_ok = false;
       }
       previous_strain = {row, s};
+      max_strain = std::max(max_strain, s);
     }
     if (auto stress = values[c_stress]) {
       const double s = *stress;
@@ -458,16 +644,14 @@ Curve parse_curve_csv(const std::string& text, const std::string& display, doubl
         row_ok = false;
       }
     const bool complete = values[c_strain] && values[c_stress] && (!has_vol || values[c_vol]);
-    if (row_ok && complete) {
-      curve.axial_strain.push_back(*values[c_strain]);
-      curve.axial_stress_Pa.push_back(*values[c_stress]);
-      if (has_vol) curve.volumetric_strain.push_back(*values[c_vol]);
-    }
+    if (row_ok && complete)
+      accepted.push_back({*values[c_strain], *values[c_stress], has_vol ? *values[c_vol] : 0.0, segment});
   }
+  close_segment();
   if (rows < static_cast<std::size_t>(limits.min_rows))
     problems.push_back(display + ": has " + std::to_string(rows) + " data rows, needs at least " +
                        std::to_string(limits.min_rows));
-  return curve;
+  return curve_from_rows(accepted, has_vol);
 }
 
 Dataset load_dataset(const fs::path& folder, const DatasetLimits& limits) {
@@ -536,6 +720,12 @@ json manifest_json(const Dataset& dataset) {
               {"file", x.file}};
     if (x.stress_uncertainty_Pa > 0.0) e["stress_uncertainty_Pa"] = x.stress_uncertainty_Pa;
     if (x.volumetric_strain_uncertainty > 0.0) e["volumetric_strain_uncertainty"] = x.volumetric_strain_uncertainty;
+    if (x.initial_density) {
+      const bool phi = x.initial_density->form == InitialDensity::Form::PackingFraction;
+      const std::string key = phi ? "initial_packing_fraction" : "initial_void_ratio";
+      e[key] = x.initial_density->value;
+      e[key + "_uncertainty"] = x.initial_density->uncertainty;
+    }
     if (!x.notes.empty()) e["notes"] = x.notes;
     experiments.push_back(e);
   }
@@ -547,12 +737,33 @@ json manifest_json(const Dataset& dataset) {
 
 void write_curve_csv(const Curve& curve, std::ostream& out) {
   const bool vol = curve.has_volumetric_strain();
-  out << "axial_strain,axial_stress_Pa" << (vol ? ",volumetric_strain" : "") << '\n';
-  for (std::size_t i = 0; i < curve.size(); ++i) {
-    out << shortest(curve.axial_strain[i]) << ',' << shortest(curve.axial_stress_Pa[i]);
-    if (vol) out << ',' << shortest(curve.volumetric_strain[i]);
+  const bool segments = !curve.cycles.empty();
+  out << "axial_strain,axial_stress_Pa" << (vol ? ",volumetric_strain" : "") << (segments ? ",segment" : "") << '\n';
+  long segment = 0;
+  auto row = [&](double e, double s, const std::vector<double>& v, std::size_t i) {
+    out << shortest(e) << ',' << shortest(s);
+    if (vol) out << ',' << (i < v.size() ? shortest(v[i]) : std::string("0"));
+    if (segments) out << ',' << segment;
     out << '\n';
+  };
+  std::size_t next = 0;  // next envelope point to write
+  for (std::size_t k = 0; k < curve.cycles.size(); ++k) {
+    const UnloadReloadCycle& c = curve.cycles[k];
+    const auto it = std::find(curve.axial_strain.begin() + static_cast<std::ptrdiff_t>(next), curve.axial_strain.end(),
+                              c.reversal_strain);
+    if (it == curve.axial_strain.end())
+      throw InputError("curve.cycles[" + std::to_string(k) + "].reversal_strain",
+                       "must be a strain of the loading envelope (after the previous cycle)", to_message(c.reversal_strain));
+    const auto reversal = static_cast<std::size_t>(it - curve.axial_strain.begin());
+    for (; next <= reversal; ++next) row(curve.axial_strain[next], curve.axial_stress_Pa[next], curve.volumetric_strain, next);
+    ++segment;
+    for (std::size_t i = 0; i < c.unloading.size(); ++i)
+      row(c.unloading.axial_strain[i], c.unloading.axial_stress_Pa[i], c.unloading.volumetric_strain, i);
+    ++segment;
+    for (std::size_t i = 0; i < c.reloading.size(); ++i)
+      row(c.reloading.axial_strain[i], c.reloading.axial_stress_Pa[i], c.reloading.volumetric_strain, i);
   }
+  for (; next < curve.size(); ++next) row(curve.axial_strain[next], curve.axial_stress_Pa[next], curve.volumetric_strain, next);
 }
 
 void write_dataset(const fs::path& folder, const Dataset& dataset) {
@@ -563,9 +774,18 @@ void write_dataset(const fs::path& folder, const Dataset& dataset) {
   std::vector<std::string> texts;
   for (std::size_t i = 0; i < dataset.experiments.size(); ++i) {
     const Experiment& x = dataset.experiments[i];
-    texts.push_back(experiment_csv_text(x.curve));
+    try {
+      texts.push_back(experiment_csv_text(x.curve));
+    } catch (const InputError& e) {
+      problems.push_back((x.file.empty() ? "(no file)" : x.file) + ": " + e.what());
+      texts.emplace_back();
+      continue;
+    }
     Curve back = parse_curve_csv(texts.back(), x.file.empty() ? "(no file)" : x.file, x.confining_pressure_Pa,
                                  problems, limits);
+    if (back.cycles.size() != x.curve.cycles.size())
+      problems.push_back((x.file.empty() ? "(no file)" : x.file) + ": " + std::to_string(x.curve.cycles.size()) +
+                         " unload-reload cycles given, " + std::to_string(back.cycles.size()) + " read back");
     parsed.dataset.experiments[i].curve = back;
     parsed.dataset.experiments[i].file = x.file;
     check_volumetric_uncertainty(parsed.dataset.experiments[i], i, "manifest.json", problems);

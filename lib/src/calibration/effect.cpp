@@ -1,4 +1,5 @@
 #include "granevo/calibration/effect.hpp"
+#include "granevo/calibration/preparation.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -335,15 +336,21 @@ const EffectSetting* ModelSpec::find(const std::string& effect) const {
 json to_json(const ModelSpec& model) {
   json effects = json::array();
   for (const auto& s : model.effects) effects.push_back({{"name", s.effect}, {"parameters", s.parameters}});
-  return {{"protocol", model.protocol}, {"effects", effects}};
+  json j = {{"protocol", model.protocol}, {"effects", effects}};
+  if (!model.preparation.is_null()) j["preparation"] = model.preparation;
+  return j;
 }
 
 ModelSpec model_from_json(const json& j, const std::string& where) {
   if (!j.is_object()) throw InputError(where, "must be an object with protocol and effects", j.dump());
   for (const auto& [key, value] : j.items())
-    if (key != "protocol" && key != "effects")
-      throw InputError(where + "." + key, "is not a known key (protocol, effects)", value.dump());
+    if (key != "protocol" && key != "effects" && key != "preparation")
+      throw InputError(where + "." + key, "is not a known key (protocol, effects, preparation)", value.dump());
   ModelSpec m;
+  if (j.contains("preparation") && !j["preparation"].is_null()) {
+    (void)preparation_spec(j["preparation"], where + ".preparation");  // every problem named now
+    m.preparation = j["preparation"];
+  }
   if (j.contains("protocol")) {
     if (!j["protocol"].is_object()) throw InputError(where + ".protocol", "must be an object", j["protocol"].dump());
     m.protocol = j["protocol"];

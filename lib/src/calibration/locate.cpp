@@ -125,6 +125,7 @@ FeatureValues experiment_features(const Experiment& experiment) {
                      {"contacts", static_cast<double>(d.contacts)},
                      {"radius_of_gyration_per_radius", d.radius_of_gyration / d.sphere_radius}};
   if (d.bond_angle_rad) f["bond_angle_deg"] = *d.bond_angle_rad * 180.0 / std::numbers::pi;
+  if (experiment.initial_density) f["initial_packing_fraction"] = experiment.initial_density->packing_fraction();
   return f;
 }
 
@@ -143,6 +144,7 @@ Label feature_label(const std::string& feature) {
       {"contacts", {"contacts within a particle", ""}},
       {"radius_of_gyration_per_radius", {"radius of gyration (in sphere radii)", ""}},
       {"bond_angle_deg", {"bond angle", "deg"}},
+      {"initial_packing_fraction", {"measured initial packing fraction", ""}},
       {"strain_level", {"axial strain", ""}}};
   const auto it = labels.find(feature);
   return it != labels.end() ? it->second : Label{feature, ""};
@@ -154,7 +156,8 @@ Label quantity_label(const std::string& quantity) {
       {"peak_rel_error", {"the peak deviator stress", "relative"}},
       {"stress_bias_rel", {"the deviator stress over the curve", "relative"}},
       {"stress_bin_bias_rel", {"the deviator stress", "relative"}},
-      {"volumetric_bias", {"the volumetric strain (compaction positive)", "strain"}}};
+      {"volumetric_bias", {"the volumetric strain (compaction positive)", "strain"}},
+      {"unload_reload_rel_error", {"the unload-reload modulus", "relative"}}};
   const auto it = labels.find(quantity);
   return it != labels.end() ? it->second : Label{quantity, ""};
 }
@@ -286,6 +289,12 @@ FailureReport locate_failures(const DatasetComparison& comparison,
   per_experiment("volumetric_bias", [](const ExperimentComparison& e) -> std::optional<std::pair<double, std::optional<double>>> {
     if (!e.volumetric_bias) return std::nullopt;
     return std::pair{*e.volumetric_bias, std::optional<double>()};
+  });
+  // The first compared unload-reload cycle of each experiment (where the data have cycles).
+  per_experiment("unload_reload_rel_error", [](const ExperimentComparison& e) -> std::optional<std::pair<double, std::optional<double>>> {
+    for (const auto& c : e.cycles)
+      if (c.compared()) return std::pair{*c.modulus.rel_error, c.modulus.noise_sd};
+    return std::nullopt;
   });
 
   // Strain level: the misfit's stress bins of every experiment, tested across experiments.

@@ -6,6 +6,7 @@
 #include <map>
 #include <sstream>
 
+#include "granevo/calibration/preparation.hpp"
 #include "granevo/calibration/selection.hpp"
 
 namespace granevo::calibration {
@@ -104,6 +105,123 @@ std::string failures_section(const FailureReport& f, const DatasetComparison& c)
 
 }  // namespace
 
+// Per experiment: how the packings were prepared and what they reached (comparison.json).
+json preparation_json(const Dataset& dataset, const ModelEvaluation& ev) {
+  json experiments = json::array();
+  for (std::size_t i = 0; i < dataset.experiments.size(); ++i) {
+    const Experiment& e = dataset.experiments[i];
+    json x = {{"id", e.id}};
+    if (e.initial_density) {
+      x["measured"] = e.initial_density->packing_fraction();
+      x["measured_uncertainty"] = e.initial_density->packing_fraction_uncertainty();
+    }
+    if (i < ev.preparation.size() && ev.preparation[i]) {
+      const PreparationOutcome& o = *ev.preparation[i];
+      x["method"] = o.method;
+      x["packing_friction"] = o.packing_friction;
+      if (o.method == "matched") {
+        x["target"] = opt(o.target);
+        x["status"] = o.search.status;
+        x["message"] = o.search.message;
+        x["expected_packing_fraction"] = opt(o.search.packing_fraction);
+        x["new_probes"] = o.reused ? 0 : o.search.new_probes;
+        x["probe_core_seconds"] = o.reused ? 0.0 : o.search.core_seconds;
+        x["from_base_model"] = o.from_base_model;
+        x["curve"] = to_json(o.search.curve);
+      }
+    }
+    if (ev.ok && i < ev.comparison.experiments.size()) {
+      const PackingComparison& p = ev.comparison.experiments[i].packing;
+      x["simulated_mean"] = p.simulated.n ? json(p.simulated.mean) : json(nullptr);
+      x["simulated_sd"] = p.simulated.n >= 2 ? json(p.simulated.sd) : json(nullptr);
+      json per_run = json::array();
+      for (const auto& r : ev.bands[i].replicates) per_run.push_back(opt(r.initial_packing_fraction));
+      x["simulated_per_run"] = per_run;
+      x["z"] = opt(p.z);
+      x["differs"] = p.differs;
+    }
+    experiments.push_back(x);
+  }
+  json j = {{"experiments", experiments}};
+  if (ev.ok) {
+    j["check"] = to_json(ev.comparison.preparation);
+    j["statement"] = ev.comparison.preparation.statement;
+  }
+  return j;
+}
+
+// "Initial state" section of report.md: first, because it changes how the rest reads.
+std::string preparation_section(const Dataset& dataset, const ModelEvaluation& ev) {
+  bool measured = false, matched = false;
+  for (const auto& e : dataset.experiments) measured = measured || e.initial_density.has_value();
+  for (const auto& o : ev.preparation) matched = matched || (o && o->method == "matched");
+  if (!measured && !matched) {
+    double lo = 1.0, hi = 0.0;
+    for (const auto& e : ev.comparison.experiments)
+      if (e.packing.simulated.n) lo = std::min(lo, e.packing.simulated.mean), hi = std::max(hi, e.packing.simulated.mean);
+    if (!(hi > 0.0)) return "";
+    return "## Initial state (sample preparation)\n\nThe dataset gives no initial packing fraction; the simulated packings start "
+           "at phi " + fmt(lo, 3) + "-" + fmt(hi, 3) + ". Give `initial_packing_fraction` (solid volume / sample volume at the "
+           "start of shear) to check that the samples start where the measured ones did (docs/calibration.md, section 5a).\n\n";
+  }
+  std::ostringstream out;
+  out << "## Initial state (sample preparation)\n\n";
+  const PreparationCheck& check = ev.comparison.preparation;
+  if (!check.statement.empty()) out << "**" << check.statement << ".**\n\n";
+  out << "Packing fraction phi = solid volume of the grains / sample volume at the start of shear (the simulation: the "
+         "lateral 12-gon's area x height after consolidation). Simulated: mean +- seed-to-seed sd over the runs; z = "
+         "(simulated - measured) / sqrt(sd^2 (1/K + c) + u^2).\n\n";
+  out << "| experiment | measured phi | simulated phi | z | preparation | packing friction | probes |\n|---|---|---|---|---|---|---|\n";
+  for (std::size_t i = 0; i < dataset.experiments.size(); ++i) {
+    const Experiment& e = dataset.experiments[i];
+    out << "| " << e.id << " | ";
+    if (e.initial_density) out << fmt(e.initial_density->packing_fraction(), 4) << " +- " << fmt(e.initial_density->packing_fraction_uncertainty(), 2);
+    else out << "-";
+    out << " | ";
+    const PackingComparison* p = i < ev.comparison.experiments.size() ? &ev.comparison.experiments[i].packing : nullptr;
+    if (p && p->simulated.n) out << fmt(p->simulated.mean, 4) << " +- " << fmt(p->pooled_sd.value_or(p->simulated.sd), 2);
+    else out << "-";
+    out << " | " << (p && p->z ? fmt(*p->z, 3) + (p->differs ? " (differs)" : "") : std::string("-")) << " | ";
+    const auto& o = i < ev.preparation.size() ? ev.preparation[i] : std::nullopt;
+    if (o && o->method == "matched")
+      out << "matched to " << fmt(o->target.value_or(0.0), 4) << " (" << o->search.status << ")";
+    else
+      out << "fixed";
+    out << " | " << (o ? fmt(o->packing_friction, 4) : std::string("-")) << " | "
+        << (o && o->method == "matched" ? (o->reused ? std::string("known") : std::to_string(o->search.new_probes)) : std::string("-"))
+        << " |\n";
+  }
+  out << "\n";
+  for (std::size_t i = 0; i < ev.preparation.size() && i < dataset.experiments.size(); ++i)
+    if (const auto& o = ev.preparation[i]; o && o->method == "matched" && !o->search.message.empty())
+      out << "- " << dataset.experiments[i].id << ": " << o->search.message << "\n";
+  return out.str();
+}
+
+// The unload-reload cycles: measured vs simulated modulus per cycle.
+std::string cycles_section(const DatasetComparison& c) {
+  bool any = false;
+  for (const auto& e : c.experiments) any = any || !e.cycles.empty();
+  if (!any) return "";
+  std::ostringstream out;
+  out << "## Unload-reload cycles\n\nUnload-reload modulus = least-squares slope of the deviator on axial strain over the "
+         "cycle's points (reversal, unloading, reloading), both sides at the measured points; noise as for the small-strain "
+         "modulus.\n\n| experiment | cycle | reversal strain | amplitude | points compared | measured | simulated | error | z |\n"
+         "|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& e : c.experiments)
+    for (const auto& cy : e.cycles) {
+      out << "| " << e.id << " | " << cy.index + 1 << " | " << fmt(100 * cy.reversal_strain, 3) << " % | "
+          << fmt(100 * cy.amplitude, 3) << " % | " << cy.n_points_compared << " / " << cy.n_points_measured << " | ";
+      if (cy.compared())
+        out << fmt(*cy.modulus.measured / 1e6, 4) << " MPa | " << fmt(cy.modulus.simulated.mean / 1e6, 4) << " MPa | "
+            << signed_pct(cy.modulus.rel_error) << " | " << (cy.modulus.z ? fmt(*cy.modulus.z, 3) : std::string("-")) << " |\n";
+      else
+        out << "- | - | not compared: " << cy.note << " | - |\n";
+    }
+  if (c.unload_reload_rel_error_rms) out << "\nRMS unload-reload modulus error: " << pct(*c.unload_reload_rel_error_rms) << ".\n";
+  return out.str();
+}
+
 json comparison_json(const Dataset& dataset, const ModelSpec& model, const ModelEvaluation& ev, const FailureReport& failures,
                      const std::vector<std::uint64_t>& seeds) {
   json j = {{"status", ev.ok ? "ok" : "failed"},
@@ -114,9 +232,11 @@ json comparison_json(const Dataset& dataset, const ModelSpec& model, const Model
             {"seeds", seeds},
             {"failed_replicates", ev.failed_replicates},
             {"core_seconds", ev.core_seconds}};
+  j["preparation"] = preparation_json(dataset, ev);
   if (!ev.ok) return j;
   const json c = to_json(ev.comparison);
   j["stress_rmse_rel"] = c["stress_rmse_rel"];
+  j["unload_reload_rel_error_rms"] = c["unload_reload_rel_error_rms"];
   j["misfit"] = c["misfit"];
   j["experiments"] = c["experiments"];
   j["where_it_fails"] = to_json(failures);
@@ -137,6 +257,16 @@ json overlay_json(const Dataset& dataset, const std::vector<OverlayModel>& model
     const Experiment& e = dataset.experiments[i];
     json measured = {{"axial_strain", e.curve.axial_strain}, {"deviator_Pa", deviator_stress(e.curve, e.confining_pressure_Pa)}};
     if (e.curve.has_volumetric_strain()) measured["volumetric_strain"] = e.curve.volumetric_strain;
+    auto cycles_json = [&](const std::vector<UnloadReloadCycle>& cycles) {
+      json list = json::array();
+      for (const auto& cy : cycles) {
+        const CyclePoints p = cycle_points(cy, e.confining_pressure_Pa);
+        list.push_back({{"axial_strain", p.axial_strain}, {"deviator_Pa", p.deviator_Pa}});
+      }
+      return list;
+    };
+    if (!e.curve.cycles.empty()) measured["cycles"] = cycles_json(e.curve.cycles);
+    if (e.initial_density) measured["initial_packing_fraction"] = e.initial_density->packing_fraction();
     json model_list = json::array();
     for (const auto& m : models) {
       if (!m.evaluation || !m.evaluation->ok || i >= m.evaluation->bands.size()) continue;
@@ -156,7 +286,16 @@ json overlay_json(const Dataset& dataset, const std::vector<OverlayModel>& model
       json reps = json::array();
       for (const auto& r : b.replicates) reps.push_back(deviator_stress(r, e.confining_pressure_Pa));
       mj["replicates_deviator_Pa"] = reps;
+      if (!e.curve.cycles.empty()) {
+        json rc = json::array();
+        for (const auto& r : b.replicates) rc.push_back(cycles_json(r.cycles));
+        mj["replicates_cycles"] = rc;
+      }
       const auto& c = m.evaluation->comparison.experiments[i];
+      if (c.packing.simulated.n) mj["initial_packing_fraction_mean"] = c.packing.simulated.mean;
+      json ur = json::array();
+      for (const auto& cy : c.cycles) ur.push_back(opt(cy.modulus.rel_error));
+      if (!c.cycles.empty()) mj["unload_reload_rel_error"] = ur;
       mj["stress_rmse_rel"] = c.stress_rmse_rel;
       mj["modulus_rel_error"] = opt(c.modulus.rel_error);
       mj["peak_rel_error"] = opt(c.peak.rel_error);
@@ -186,6 +325,8 @@ std::string comparison_report(const Dataset& dataset, const ModelSpec& model, co
     return out.str();
   }
   const DatasetComparison& c = ev.comparison;
+  out << preparation_section(dataset, ev);
+  if (c.preparation.differs) out << "## Errors (read them with the preparation difference above in mind)\n\n";
   int beyond = 0;
   for (const auto& e : c.experiments) beyond += e.misfit.p_value < 0.01;
   out << "**Overall stress error " << pct(c.stress_rmse_rel) << "** of the RMS measured deviator (RMS over "
@@ -215,6 +356,8 @@ std::string comparison_report(const Dataset& dataset, const ModelSpec& model, co
       out << " " << (w.stress_rmse_rel ? pct(*w.stress_rmse_rel) + "; " + signed_pct(w.stress_bias_rel) : std::string("-")) << " |";
     out << "\n";
   }
+  const std::string cycles = cycles_section(c);
+  if (!cycles.empty()) out << "\n" << cycles;
   out << "\n" << failures_section(failures, c);
   out << "\nPlots: overlay.png (measured curve over the simulation's mean +- one seed-to-seed standard deviation, "
          "and each seed), residuals.png (errors against the experiment features).\n";

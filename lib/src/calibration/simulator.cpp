@@ -42,6 +42,7 @@ ModelEvaluation evaluate_model(ExperimentSimulator& simulator, const Dataset& da
     const auto& sim = sims[i];
     ev.core_seconds += sim.core_seconds;
     ev.failed_replicates += static_cast<int>(sim.failures.size());
+    ev.preparation.push_back(sim.preparation);
     if (static_cast<int>(sim.replicates.size()) < options.min_replicates) {
       std::string why = e.id + ": " + std::to_string(sim.replicates.size()) + " of " +
                         std::to_string(options.seeds.size()) + " replicates succeeded, need " +
@@ -78,6 +79,9 @@ json to_json(const ModelEvaluation& ev) {
             {"failed_replicates", ev.failed_replicates},
             {"core_seconds", ev.core_seconds}};
   if (ev.ok) j["comparison"] = to_json(ev.comparison);
+  json prep = json::array();
+  for (const auto& p : ev.preparation) prep.push_back(p ? to_json(*p) : json(nullptr));
+  j["preparation"] = prep;
   return j;
 }
 

@@ -1,5 +1,6 @@
 #include "granevo/calibration/synthetic.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 #include <sstream>
@@ -55,6 +56,10 @@ void MeasurementSpec::validate() const {
   if (!(volumetric_noise >= 0.0) || !std::isfinite(volumetric_noise))
     throw InputError("measurement.volumetric_noise", "must be finite and >= 0", to_message(volumetric_noise));
   if (samples < 1 || samples > 100) throw InputError("measurement.samples", "must be in [1, 100]", std::to_string(samples));
+  if (!(packing_fraction_uncertainty >= 0.0 && packing_fraction_uncertainty < 0.1))
+    throw InputError("measurement.packing_fraction_uncertainty", "must be in [0, 0.1)", to_message(packing_fraction_uncertainty));
+  if (!(cycle_strain_step >= 0.0 && cycle_strain_step < 0.01))
+    throw InputError("measurement.cycle_strain_step", "must be in [0, 0.01) (0: strain_step / 5)", to_message(cycle_strain_step));
 }
 
 SyntheticSpec synthetic_spec_from_json(const json& j, const std::string& where) {
@@ -105,6 +110,25 @@ SyntheticSpec synthetic_spec_from_json(const json& j, const std::string& where) 
     x.n_particles = static_cast<int>(e.integer("n_particles", std::nullopt, [](long v) { return v >= 1; }, "must be >= 1"));
     x.strain_rate_per_s = e.number("strain_rate_per_s", 1.0, [](double v) { return v > 0; }, "must be > 0");
     x.final_strain = e.number("final_strain", 0.03, [](double v) { return v > 0 && v <= 0.3; }, "must be in (0, 0.3]");
+    if (e.has("unload_reload")) {
+      const json cycles = e.raw("unload_reload");
+      if (!cycles.is_array() || cycles.size() > 1)
+        throw InputError(at + ".unload_reload", "must be an array of at most one cycle {at_strain, amplitude} (the engine performs one)",
+                         cycles.dump());
+      for (std::size_t k = 0; k < cycles.size(); ++k) {
+        io::JsonReader c(cycles[k], at + ".unload_reload[" + std::to_string(k) + "]");
+        PlannedCycle pc;
+        pc.at_strain = c.number("at_strain", std::nullopt, [](double v) { return v > 0 && v < 0.3; }, "must be in (0, 0.3)");
+        pc.amplitude = c.number("amplitude", std::nullopt, [](double v) { return v > 0 && v < 0.3; }, "must be in (0, 0.3)");
+        c.finish();
+        if (!(pc.amplitude < pc.at_strain))
+          throw InputError(c.path_of("amplitude"), "must be below at_strain " + to_message(pc.at_strain), to_message(pc.amplitude));
+        if (!(pc.at_strain < x.final_strain))
+          throw InputError(c.path_of("at_strain"), "must be below the experiment's final_strain " + to_message(x.final_strain),
+                           to_message(pc.at_strain));
+        x.unload_reload.push_back(pc);
+      }
+    }
     e.finish();
     s.experiments.push_back(std::move(x));
   }
@@ -118,6 +142,9 @@ SyntheticSpec synthetic_spec_from_json(const json& j, const std::string& where) 
     ms.seed = static_cast<std::uint64_t>(m.integer("seed", static_cast<long>(ms.seed), [](long v) { return v >= 0; }, "must be >= 0"));
     ms.samples = static_cast<int>(m.integer("samples", ms.samples));
     ms.noise_seed = static_cast<std::uint64_t>(m.integer("noise_seed", static_cast<long>(ms.noise_seed), [](long v) { return v >= 0; }, "must be >= 0"));
+    ms.initial_packing_fraction = m.boolean("initial_packing_fraction", ms.initial_packing_fraction);
+    ms.packing_fraction_uncertainty = m.number("packing_fraction_uncertainty", ms.packing_fraction_uncertainty);
+    ms.cycle_strain_step = m.number("cycle_strain_step", ms.cycle_strain_step);
     m.finish();
   }
   r.finish();
@@ -145,6 +172,15 @@ Dataset synthesize_dataset(ExperimentSimulator& simulator, const SyntheticSpec& 
       e.curve.axial_strain.push_back(k * m.strain_step);
       e.curve.axial_stress_Pa.push_back(x.confining_pressure_Pa);
     }
+    // The planned cycle (what the simulator's protocol performs): reversal and lowest strain.
+    for (const auto& pc : x.unload_reload) {
+      UnloadReloadCycle c;
+      c.reversal_strain = pc.at_strain;
+      c.reversal_stress_Pa = x.confining_pressure_Pa;
+      c.unloading.axial_strain = {pc.at_strain - pc.amplitude};
+      c.unloading.axial_stress_Pa = {x.confining_pressure_Pa};
+      e.curve.cycles.push_back(c);
+    }
     plan.experiments.push_back(std::move(e));
   }
   std::vector<std::uint64_t> seeds;
@@ -168,10 +204,44 @@ Dataset synthesize_dataset(ExperimentSimulator& simulator, const SyntheticSpec& 
       throw InputError("synthetic experiment " + e.id,
                        "a lab run failed (" + (s.failures.empty() ? std::string("missing") : s.failures.front().message) + ")",
                        std::to_string(s.replicates.size()) + " of " + std::to_string(m.samples) + " samples");
-    const SimulatedBand band = make_band(s.replicates, e.curve.axial_strain);
-    if (band.size() != e.curve.size())
+    // The measured cycles follow the simulated ones (the same platen history for every lab
+    // sample): the reversal becomes a point of the strain grid, the branches are read every
+    // cycle_strain_step from it over the range every sample covers.
+    std::vector<double> grid = e.curve.axial_strain;
+    struct CycleGrid {
+      double reversal;
+      std::vector<double> unloading, reloading;
+    };
+    std::vector<CycleGrid> cycle_grids;
+    const double dstep = m.cycle_strain_step > 0.0 ? m.cycle_strain_step : m.strain_step / 5.0;
+    for (std::size_t k = 0; k < spec.experiments[i].unload_reload.size(); ++k) {
+      double reversal = 0.0, lowest = -1.0, top = 1.0;
+      for (const auto& r : s.replicates) {
+        if (r.cycles.size() <= k)
+          throw InputError("synthetic experiment " + e.id, "the simulation did not perform the planned unload-reload cycle",
+                           std::to_string(r.cycles.size()) + " cycles");
+        const UnloadReloadCycle& rc = r.cycles[k];
+        reversal += rc.reversal_strain / static_cast<double>(s.replicates.size());
+        lowest = std::max(lowest, rc.lowest_strain());
+        top = std::min(top, rc.reloading.empty() ? rc.lowest_strain() : rc.reloading.axial_strain.back());
+      }
+      for (const auto& r : s.replicates) reversal = std::min(reversal, r.cycles[k].reversal_strain);
+      CycleGrid g;
+      g.reversal = reversal;
+      for (double v = reversal - dstep; v >= lowest - 1e-12 * dstep; v -= dstep) g.unloading.push_back(std::max(v, lowest));
+      if (!g.unloading.empty() && g.unloading.back() > lowest + 0.5 * dstep) g.unloading.push_back(lowest);
+      const double bottom = g.unloading.empty() ? reversal : g.unloading.back();
+      for (double v = bottom + dstep; v <= top + 1e-12 * dstep; v += dstep) g.reloading.push_back(std::min(v, top));
+      if (std::find(grid.begin(), grid.end(), reversal) == grid.end()) {
+        grid.push_back(reversal);
+        std::sort(grid.begin(), grid.end());
+      }
+      cycle_grids.push_back(std::move(g));
+    }
+    const SimulatedBand band = make_band(s.replicates, grid);
+    if (band.size() != grid.size())
       throw InputError("synthetic experiment " + e.id, "the simulation does not cover the strain grid",
-                       std::to_string(band.size()) + " of " + std::to_string(e.curve.size()) + " points");
+                       std::to_string(band.size()) + " of " + std::to_string(grid.size()) + " points");
     Curve c;
     for (std::size_t k = 0; k < band.size(); ++k) {
       c.axial_strain.push_back(band.axial_strain[k]);
@@ -179,9 +249,69 @@ Dataset synthesize_dataset(ExperimentSimulator& simulator, const SyntheticSpec& 
       if (m.volumetric_strain && band.has_volumetric_strain())
         c.volumetric_strain.push_back(band.volumetric_mean[k] + m.volumetric_noise * noise());
     }
+    for (std::size_t k = 0; k < cycle_grids.size(); ++k) {
+      const CycleGrid& g = cycle_grids[k];
+      UnloadReloadCycle planned;
+      planned.reversal_strain = g.reversal;
+      const auto at = std::find(c.axial_strain.begin(), c.axial_strain.end(), g.reversal);
+      planned.reversal_stress_Pa = c.axial_stress_Pa[static_cast<std::size_t>(at - c.axial_strain.begin())];
+      planned.unloading.axial_strain = g.unloading;
+      planned.reloading.axial_strain = g.reloading;
+      // Mean over the samples at every point (cycle_points order without the reversal).
+      const std::size_t points = g.unloading.size() + g.reloading.size();
+      std::vector<double> sum(points, 0.0), vsum(points, 0.0);
+      bool vol = m.volumetric_strain;
+      for (const auto& r : s.replicates) {
+        std::vector<std::size_t> kept;
+        const CyclePoints p = match_cycle_points(r.cycles[k], planned, 0.0, &kept);
+        const auto matched = static_cast<std::size_t>(std::count_if(kept.begin(), kept.end(), [](std::size_t j) { return j > 0; }));
+        if (matched != points)
+          throw InputError("synthetic experiment " + e.id, "a sample's cycle does not cover the cycle grid",
+                           std::to_string(matched) + " of " + std::to_string(points) + " points");
+        for (std::size_t j = 0; j < kept.size(); ++j)
+          if (kept[j] > 0) sum[kept[j] - 1] += p.deviator_Pa[j] / static_cast<double>(s.replicates.size());
+        // Volumetric strain along the branches (linear interpolation on each branch).
+        const UnloadReloadCycle& rc = r.cycles[k];
+        vol = vol && rc.unloading.has_volumetric_strain() && (g.reloading.empty() || rc.reloading.has_volumetric_strain());
+        if (vol) {
+          std::vector<double> ux{rc.reversal_strain}, uv{*interpolate(band.axial_strain, band.volumetric_mean, g.reversal)};
+          ux.insert(ux.end(), rc.unloading.axial_strain.begin(), rc.unloading.axial_strain.end());
+          uv.insert(uv.end(), rc.unloading.volumetric_strain.begin(), rc.unloading.volumetric_strain.end());
+          std::reverse(ux.begin(), ux.end());
+          std::reverse(uv.begin(), uv.end());
+          for (std::size_t j = 0; j < g.unloading.size(); ++j)
+            vsum[j] += interpolate(ux, uv, g.unloading[j]).value_or(0.0) / static_cast<double>(s.replicates.size());
+          for (std::size_t j = 0; j < g.reloading.size(); ++j)
+            vsum[g.unloading.size() + j] +=
+                interpolate(rc.reloading.axial_strain, rc.reloading.volumetric_strain, g.reloading[j]).value_or(0.0) /
+                static_cast<double>(s.replicates.size());
+        }
+      }
+      planned.unloading.axial_stress_Pa.clear();
+      planned.reloading.axial_stress_Pa.clear();
+      for (std::size_t j = 0; j < points; ++j) {
+        const double v = sum[j] + m.stress_noise_Pa * noise();
+        (j < g.unloading.size() ? planned.unloading : planned.reloading).axial_stress_Pa.push_back(v);
+        if (vol && c.has_volumetric_strain())
+          (j < g.unloading.size() ? planned.unloading : planned.reloading)
+              .volumetric_strain.push_back(vsum[j] + m.volumetric_noise * noise());
+      }
+      c.cycles.push_back(std::move(planned));
+    }
     e.curve = std::move(c);
     e.stress_uncertainty_Pa = m.stress_noise_Pa;
     e.volumetric_strain_uncertainty = e.curve.has_volumetric_strain() ? m.volumetric_noise : 0.0;
+    if (m.initial_packing_fraction) {
+      double phi = 0.0;
+      int n = 0;
+      for (const auto& r : s.replicates)
+        if (r.initial_packing_fraction) phi += *r.initial_packing_fraction, ++n;
+      if (n != static_cast<int>(s.replicates.size()))
+        throw InputError("synthetic experiment " + e.id, "the simulator reported no initial packing fraction",
+                         std::to_string(n) + " of " + std::to_string(s.replicates.size()) + " samples");
+      e.initial_density = InitialDensity::from_packing_fraction(phi / n + m.packing_fraction_uncertainty * noise(),
+                                                                m.packing_fraction_uncertainty);
+    }
     out.experiments.push_back(std::move(e));
   }
   return out;

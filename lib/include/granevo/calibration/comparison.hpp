@@ -47,6 +47,13 @@ using ModulusEstimator =
 /// triaxial engine's default modulus window).
 [[nodiscard]] ModulusEstimator least_squares_modulus(double lower = 0.0, double upper = 0.0025);
 
+/// The unload-reload modulus of one cycle: least-squares slope (free intercept) of the
+/// deviator on axial strain over the cycle's points (reversal, unloading and reloading
+/// branches, cycle_points order): the slope of the loop's axis, which uses every point and
+/// does not hang on a single reading at the reversal. nullopt with fewer than 3 points or no
+/// strain spread.
+[[nodiscard]] std::optional<double> unload_reload_modulus(const std::vector<double>& strain, const std::vector<double>& deviator_Pa);
+
 /// How the noise-aware misfit is formed (docs/calibration.md, "The misfit").
 struct MisfitOptions {
   /// Strain bin edges; bin j is [e_j, e_j+1) (the last one closed). Points below the first
@@ -65,6 +72,9 @@ struct MisfitOptions {
   double variance_floor_rel = 1e-3;
   /// Include volumetric strain bins where both sides have it.
   bool use_volumetric_strain = true;
+  /// Include one feature per unload-reload cycle (its modulus) where the measurement has the
+  /// cycle and every replicate simulated it.
+  bool use_unload_reload = true;
   /// Estimate the seed covariance from all experiments with the same bins together (E (K - 1)
   /// degrees of freedom instead of K - 1), each bin's replicate scatter taken relative to a
   /// magnitude: for stress hypot(the bin's simulated mean deviator, pooling_scale_floor x the
@@ -86,6 +96,11 @@ struct ComparisonOptions {
   MisfitOptions misfit;
   /// Draws of the measurement noise used to propagate it into the modulus and peak.
   int noise_draws = 64;
+  /// |z| of the initial packing fraction (simulated mean - measured over its noise) beyond
+  /// which the sample preparation is said to differ.
+  double packing_z_threshold = 3.0;
+  /// Matched points a cycle needs on every replicate to be compared.
+  int min_cycle_points = 3;
 
   /// Throws InputError naming the option ("comparison.windows[1].upper: must be > lower, ...").
   void validate() const;
@@ -119,11 +134,55 @@ struct ScalarComparison {
   double measurement_sd = 0.0;  ///< of the measured value, from the measurement uncertainty
 };
 
+/// The initial packing fraction phi (solid volume / sample volume at the start of shear),
+/// measured against the simulated packings, in absolute terms: difference = simulated mean -
+/// measured; noise_sd = sqrt(sd^2 (1/K + c) + u^2) with sd the replicates' (pooled over the
+/// dataset's experiments) standard deviation, c the measured sample's own scatter factor and
+/// u the measurement uncertainty; z = difference / noise_sd; differs when |z| exceeds
+/// ComparisonOptions::packing_z_threshold. Without a measured value only `simulated` is set.
+struct PackingComparison {
+  std::optional<double> measured;
+  double measured_uncertainty = 0.0;
+  SampleStats simulated;             ///< over the replicates that report phi
+  std::optional<double> pooled_sd;
+  std::optional<double> difference;
+  std::optional<double> noise_sd;
+  std::optional<double> z;
+  bool differs = false;
+};
+
+/// One measured unload-reload cycle against the simulated ones (the replicate's cycle with
+/// the same index), read at the same points (match_cycle_points, common to every replicate).
+/// `modulus` is the unload-reload modulus (unload_reload_modulus) with the same noise model as
+/// the small-strain modulus; `note` says why a cycle was not compared.
+struct CycleComparison {
+  int index = 0;
+  double reversal_strain = 0.0;  ///< measured
+  double amplitude = 0.0;        ///< measured
+  int n_points_measured = 0;
+  int n_points_compared = 0;
+  ScalarComparison modulus;
+  std::string note;
+  [[nodiscard]] bool compared() const { return modulus.rel_error.has_value(); }
+};
+
+/// Whether the simulated packings start where the measured samples did, over a dataset:
+/// chi2 = sum of z^2 over the experiments with a measured phi, its p-value, how many
+/// experiments differ beyond the threshold, and the statement a report puts first.
+struct PreparationCheck {
+  int n_measured = 0;
+  int n_differ = 0;
+  double chi2 = 0.0;
+  double p_value = 1.0;
+  bool differs = false;
+  std::string statement;  ///< empty when nothing was measured
+};
+
 /// One bin of the misfit: simulated and measured means of the observable over the measured
 /// points in the bin, residual = simulated - measured, sd = sqrt of the bin's variance (all
 /// noise sources), z = residual / sd, and the variance split by source.
 struct MisfitBin {
-  std::string observable;  ///< "stress" (deviator, Pa) or "volumetric_strain"
+  std::string observable;  ///< "stress" (deviator, Pa), "volumetric_strain" or "unload_reload_modulus" (Pa; lower = upper = the reversal strain)
   double lower = 0.0;
   double upper = 0.0;
   int n_points = 0;
@@ -202,6 +261,8 @@ struct ExperimentComparison {
   std::optional<double> volumetric_rmse;
   std::optional<double> volumetric_bias;
   std::vector<WindowMetrics> windows;
+  PackingComparison packing;           ///< initial packing fraction
+  std::vector<CycleComparison> cycles; ///< one per measured unload-reload cycle
   Misfit misfit;
 };
 
@@ -211,6 +272,10 @@ struct DatasetComparison {
   double stress_rmse_rel = 0.0;
   Misfit misfit;  ///< sums over experiments (bins left out)
   NoiseModel noise;  ///< the noise model used (built from these bands, or the reference)
+  PreparationCheck preparation;  ///< measured vs simulated initial packing fraction
+  /// RMS over experiments and cycles of the unload-reload modulus's relative error; unset
+  /// without compared cycles.
+  std::optional<double> unload_reload_rel_error_rms;
   [[nodiscard]] const ExperimentComparison& experiment(const std::string& id) const;
 };
 
@@ -226,6 +291,24 @@ struct DatasetComparison {
 [[nodiscard]] DatasetComparison compare_dataset(const Dataset& dataset, const std::vector<SimulatedBand>& bands,
                                                 const ComparisonOptions& options = {},
                                                 const NoiseModel* reference_noise = nullptr);
+/// The preparation check of a dataset comparison (compare_dataset fills it); `dataset` names
+/// the shapes and pressures in the statement: "the sample preparation differs: measured phi
+/// 0.492 +- 0.003, simulated 0.530 +- 0.004 (triangle trimers at 85 kPa); ...".
+[[nodiscard]] PreparationCheck check_preparation(const Dataset& dataset, const std::vector<ExperimentComparison>& experiments,
+                                                 double z_threshold = 3.0);
+
+/// How much a model's simulated initial packing fraction moved against another's (e.g. a
+/// candidate effect against the base model), per experiment: shift = mean_b - mean_a with
+/// se = sqrt(sd_a^2/K_a + sd_b^2/K_b), z = shift / se; for the diagnosis's "the winning
+/// effects also change phi".
+struct PackingShift {
+  std::string id;
+  double shift = 0.0;
+  double se = 0.0;
+  double z = 0.0;
+};
+[[nodiscard]] std::vector<PackingShift> packing_shift(const DatasetComparison& a, const DatasetComparison& b);
+
 /// Sums per-experiment misfits into a dataset misfit (bins not copied).
 [[nodiscard]] Misfit combine_misfits(const std::vector<ExperimentComparison>& experiments);
 
@@ -242,6 +325,9 @@ struct DatasetComparison {
 [[nodiscard]] nlohmann::json to_json(const WindowMetrics& w);
 [[nodiscard]] nlohmann::json to_json(const ScalarComparison& s);
 [[nodiscard]] nlohmann::json to_json(const Misfit& m);
+[[nodiscard]] nlohmann::json to_json(const PackingComparison& p);
+[[nodiscard]] nlohmann::json to_json(const CycleComparison& c);
+[[nodiscard]] nlohmann::json to_json(const PreparationCheck& c);
 /// Keys include id, stress_rmse_rel, modulus_rel_error, peak_rel_error, volumetric_rmse,
 /// windows, misfit (issue 6's comparison.json per experiment).
 [[nodiscard]] nlohmann::json to_json(const ExperimentComparison& c);

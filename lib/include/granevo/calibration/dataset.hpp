@@ -17,6 +17,23 @@
 
 namespace granevo::calibration {
 
+/// The measured initial state of a sample: its packing fraction phi (solid volume of the
+/// grains / sample volume at the start of shear, docs/calibration.md section 1), given either
+/// as phi or as the void ratio e = 1/phi - 1, each with its one-sigma uncertainty. Kept in the
+/// form given so that write_dataset writes it back unchanged.
+struct InitialDensity {
+  enum class Form { PackingFraction, VoidRatio };
+  Form form = Form::PackingFraction;
+  double value = 0.0;        ///< phi or e, as given
+  double uncertainty = 0.0;  ///< one sigma, in the same form
+  [[nodiscard]] static InitialDensity from_packing_fraction(double phi, double uncertainty);
+  [[nodiscard]] static InitialDensity from_void_ratio(double e, double uncertainty);
+  [[nodiscard]] double packing_fraction() const;              ///< phi = 1 / (1 + e)
+  [[nodiscard]] double packing_fraction_uncertainty() const;  ///< sigma_phi = sigma_e / (1 + e)^2
+  [[nodiscard]] double void_ratio() const;                    ///< e = 1 / phi - 1
+  friend bool operator==(const InitialDensity&, const InitialDensity&) = default;
+};
+
 struct Experiment {
   std::string id;  ///< unique in the dataset; letters, digits, '_', '-', '.'
   /// The particle, lengths in metres. Built from `angles` when the manifest gave those.
@@ -31,7 +48,10 @@ struct Experiment {
   /// between rows (0 = not given).
   double stress_uncertainty_Pa = 0.0;
   double volumetric_strain_uncertainty = 0.0;
+  /// The measured packing fraction at the start of shear, if the manifest gives it.
+  std::optional<InitialDensity> initial_density;
   std::string notes;
+  /// The loading envelope and, from a `segment` column, its unload-reload cycles.
   Curve curve;
 };
 
@@ -64,6 +84,13 @@ struct DatasetLimits {
   double min_stress_over_confining = 0.5;  ///< total axial stress < 0.5 sigma_c: a deviator, or wrong unit
   double max_sphere_radius_m = 1.0;
   int min_rows = 3;
+  /// Plausible packing fractions of granular samples (random close packing of spheres is
+  /// 0.64; long rods pack below 0.4): outside, a percentage or the porosity was given.
+  double min_packing_fraction = 0.2;
+  double max_packing_fraction = 0.9;
+  double max_packing_fraction_uncertainty = 0.1;
+  /// Rows an unloading segment needs (with the reversal point: a slope).
+  int min_unloading_rows = 2;
 };
 
 /// Loads and validates a dataset folder. Throws DatasetError listing every problem:
@@ -82,7 +109,9 @@ struct DatasetLimits {
 
 /// The manifest of a dataset (without reading or writing CSVs).
 [[nodiscard]] nlohmann::json manifest_json(const Dataset& dataset);
-/// Writes a curve as CSV (17 significant digits, so it reads back bit-identical).
+/// Writes a curve as CSV (shortest round-trip digits, so it reads back bit-identical); with
+/// cycles, rows in time order with a `segment` column. Throws InputError when a cycle's
+/// reversal strain is not a point of the envelope.
 void write_curve_csv(const Curve& curve, std::ostream& out);
 /// Writes manifest.json and every experiment's CSV into `folder` (created; files written
 /// atomically). Throws InputError if the dataset would not load back (duplicate ids, ...).

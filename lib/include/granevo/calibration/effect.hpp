@@ -97,10 +97,14 @@ struct EffectSetting {
 
 /// A model: the base triaxial protocol (JSON for the DEM module's options, {} = its
 /// defaults) plus effects in the order their fragments are applied.
-/// JSON: {"protocol": {...}, "effects": [{"name": "...", "parameters": {"p": 0.1}}, ...]}
+/// JSON: {"protocol": {...}, "effects": [{"name": "...", "parameters": {"p": 0.1}}, ...],
+///        "preparation": {...}}   (optional; preparation.hpp's PreparationSpec)
 struct ModelSpec {
   nlohmann::json protocol = nlohmann::json::object();
   std::vector<EffectSetting> effects;
+  /// How the packings are prepared: null = as the protocol says (packing.friction); an
+  /// object = PreparationSpec (e.g. {"target_packing_fraction": "measured"}).
+  nlohmann::json preparation = nullptr;
 
   /// The model with `setting` added, replacing an earlier setting of the same effect.
   [[nodiscard]] ModelSpec with(const EffectSetting& setting) const;

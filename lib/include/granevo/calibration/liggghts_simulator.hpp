@@ -16,7 +16,9 @@
 #include <vector>
 
 #include "granevo/calibration/effect.hpp"
+#include "granevo/calibration/preparation.hpp"
 #include "granevo/calibration/simulator.hpp"
+#include "granevo/dem/analysis.hpp"
 #include "granevo/dem/particle.hpp"
 #include "granevo/dem/protocol.hpp"
 
@@ -61,6 +63,9 @@ struct LiggghtsSimulatorOptions {
   /// The granevo-dem-worker executable (empty: dem's default search).
   std::filesystem::path worker;
   std::function<void(const RunReport&)> on_run;
+  /// Where the packing curves learnt by preparation matching are kept between runs (loaded at
+  /// construction, rewritten after every search); empty: work_dir / "preparation.json".
+  std::filesystem::path preparation_cache;
   void validate() const;
 };
 
@@ -78,10 +83,25 @@ public:
 
   /// The protocol that simulates `experiment` under `model`: model.protocol, the experiment's
   /// settings (particles.count, particles.sphere_radius_m, loading.confining_pressure_Pa,
-  /// loading.strain_rate_per_s, loading.final_strain), then every effect that is not off,
-  /// in order. Throws InputError naming the model key or the effect and fragment line.
+  /// loading.strain_rate_per_s, loading.final_strain, and loading.unload_reload at the
+  /// measured cycle's reversal strain and amplitude), then every effect that is not off, in
+  /// order; then, when the model matches the preparation (model.preparation) and prepare()
+  /// has found it, packing.friction = the matched packing friction. Throws InputError naming
+  /// the model key or the effect and fragment line.
   [[nodiscard]] dem::TriaxialProtocol protocol_for(const Experiment& experiment, const ModelSpec& model) const;
   [[nodiscard]] static dem::Particle particle_for(const Experiment& experiment);
+
+  /// Sample preparation (docs/calibration.md, "Sample preparation"): for every experiment
+  /// whose model asks for a target packing fraction, finds the packing friction that gives it
+  /// (packing-only probes on the preparation's probe seeds, all experiments' searches in one
+  /// pool of `jobs` workers), reusing the packing curves of this simulator and of the cache
+  /// file; a model with effects starts from its base model's friction (max_derived_probes).
+  /// Returns one outcome per experiment ("fixed" where nothing is matched). simulate and
+  /// simulate_all call it; an experiment whose target cannot be reached fails every
+  /// replicate with the search's message (which names the reachable range).
+  [[nodiscard]] std::vector<PreparationOutcome> prepare(const std::vector<const Experiment*>& experiments,
+                                                        const ModelSpec& model);
+  [[nodiscard]] const PreparationCache& preparation_cache() const { return prep_cache_; }
 
   [[nodiscard]] const EffectLibrary& library() const { return library_; }
   [[nodiscard]] const LiggghtsSimulatorOptions& options() const { return options_; }
@@ -91,7 +111,9 @@ public:
     long runs = 0;          ///< engine runs started
     long cache_hits = 0;
     long failures = 0;
-    double core_seconds = 0.0;  ///< of the engine runs (CPU time of the workers)
+    double core_seconds = 0.0;  ///< of the engine runs (CPU time of the workers), probes included
+    long probe_runs = 0;        ///< packing-only runs of the preparation searches
+    double probe_core_seconds = 0.0;
   };
   [[nodiscard]] Counters counters() const;
 
@@ -109,13 +131,29 @@ private:
   };
   std::vector<Simulation> run_jobs(const std::vector<const Experiment*>& experiments, const ModelSpec& model,
                                    const std::vector<std::uint64_t>& seeds);
+  // Sample preparation (liggghts_simulator.cpp, "Sample preparation").
+  [[nodiscard]] nlohmann::json unmatched_protocol(const Experiment& experiment, const ModelSpec& model) const;
+  [[nodiscard]] std::string match_key(const Experiment& experiment, const ModelSpec& model, double target) const;
+  std::vector<PackingProbe> run_probes(const std::vector<std::pair<const Experiment*, nlohmann::json>>& requests,
+                                       const std::vector<std::uint64_t>& probe_seeds);
+  std::vector<Simulation> simulate_prepared(const std::vector<const Experiment*>& experiments, const ModelSpec& model,
+                                            const std::vector<std::uint64_t>& seeds);
 
   EffectLibrary library_;
   LiggghtsSimulatorOptions options_;
   mutable std::mutex mutex_;
   std::map<std::string, Outcome> cache_;  ///< successful runs by key
   Counters counters_;
+  PreparationCache prep_cache_;                     ///< packing curves by packing key
+  std::map<std::string, PreparationOutcome> matched_;  ///< searches done, by match_key
 };
+
+/// A DEM curve as a calibration Curve: the loading envelope (samples of phase Loading whose
+/// strain exceeds every earlier one), every unload-reload cycle (Unloading samples with
+/// strictly decreasing strain after the reversal, i.e. the last envelope sample before them;
+/// Reloading samples, and Loading samples still at or below the reversal strain, with strictly
+/// increasing strain), and the packing fraction at the start of the compression.
+[[nodiscard]] Curve simulated_curve(const dem::StressStrainCurve& curve, double initial_packing_fraction);
 
 /// The loading branch of a DEM curve as a calibration Curve: samples of phase Loading with
 /// strictly increasing strain (total axial stress, volumetric strain compaction positive).

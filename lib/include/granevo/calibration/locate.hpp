@@ -18,7 +18,8 @@ namespace granevo::calibration {
 
 /// Numbers describing one experiment, by name: confining_pressure_Pa, n_particles, n_spheres,
 /// aspect_ratio, contacts, radius_of_gyration_per_radius (centres' radius of gyration over
-/// the sphere radius) and, for trimers only, bond_angle_deg (from geometry::describe).
+/// the sphere radius) and, for trimers only, bond_angle_deg (from geometry::describe); with a
+/// measured initial state, initial_packing_fraction.
 using FeatureValues = std::map<std::string, double>;
 
 [[nodiscard]] FeatureValues experiment_features(const Experiment& experiment);
@@ -48,7 +49,8 @@ struct RankedRegime {
 };
 
 /// A residual quantity tested against one feature. Quantities (signed, simulated - measured):
-/// modulus_rel_error, peak_rel_error, stress_bias_rel, volumetric_bias (one value per
+/// modulus_rel_error, peak_rel_error, stress_bias_rel, volumetric_bias, unload_reload_rel_error
+/// (the first compared cycle; only where the data have cycles) (one value per
 /// experiment; regressed on every varying feature, weights 1 / noise variance where known,
 /// else 1) and stress_bin_bias_rel (per misfit bin: (simulated - measured) / RMS measured
 /// deviator, against strain_level). Feature "mean" tests a constant offset: fit.intercept is

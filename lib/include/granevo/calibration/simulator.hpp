@@ -7,6 +7,7 @@
 ///   if (ev.ok) std::cout << ev.comparison.stress_rmse_rel;
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,7 @@
 #include "granevo/calibration/curve.hpp"
 #include "granevo/calibration/dataset.hpp"
 #include "granevo/calibration/effect.hpp"
+#include "granevo/calibration/preparation.hpp"
 
 namespace granevo::calibration {
 
@@ -28,7 +30,9 @@ struct Simulation {
   std::vector<Curve> replicates;
   std::vector<std::uint64_t> seeds;
   std::vector<ReplicateFailure> failures;
-  double core_seconds = 0.0;
+  double core_seconds = 0.0;  ///< of the runs and of any preparation probes
+  /// How the packings were prepared (simulators that control the preparation set it).
+  std::optional<PreparationOutcome> preparation;
 };
 
 class ExperimentSimulator {
@@ -72,6 +76,8 @@ struct ModelEvaluation {
   std::string message;
   DatasetComparison comparison;
   std::vector<SimulatedBand> bands;  ///< per experiment, for overlay plots
+  /// Per experiment: how its packings were prepared (unset if the simulator does not say).
+  std::vector<std::optional<PreparationOutcome>> preparation;
   int failed_replicates = 0;
   double core_seconds = 0.0;
 };

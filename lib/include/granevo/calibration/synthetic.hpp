@@ -19,6 +19,13 @@
 
 namespace granevo::calibration {
 
+/// A planned unload-reload cycle: the platen reverses at `at_strain` and backs off by
+/// `amplitude` before reloading (the engine's loading.unload_reload).
+struct PlannedCycle {
+  double at_strain = 0.003;
+  double amplitude = 0.0005;
+};
+
 struct SyntheticExperiment {
   std::string id;
   geometry::Cluster shape;  ///< metres
@@ -27,6 +34,7 @@ struct SyntheticExperiment {
   int n_particles = 100;
   double strain_rate_per_s = 1.0;
   double final_strain = 0.03;  ///< last "measured" strain
+  std::vector<PlannedCycle> unload_reload;  ///< at most one (what the engine performs today)
 };
 
 struct MeasurementSpec {
@@ -37,6 +45,12 @@ struct MeasurementSpec {
   std::uint64_t seed = 1000;         ///< first packing seed of the "lab" samples (keep clear of the simulation's seeds)
   int samples = 1;                   ///< each curve is the mean of this many packings (compare with --measured-sample-factor 1/samples)
   std::uint64_t noise_seed = 7;      ///< measurement noise draws
+  /// Record each sample's initial packing fraction (the mean over the samples averaged, plus
+  /// Gaussian noise of sd packing_fraction_uncertainty, which is written as its uncertainty).
+  bool initial_packing_fraction = false;
+  double packing_fraction_uncertainty = 0.002;
+  /// Readings along an unload-reload cycle every this much strain (0: strain_step / 5).
+  double cycle_strain_step = 0.0;
   void validate() const;
 };
 
@@ -51,12 +65,17 @@ struct SyntheticSpec {
 /// {"name", "description", "model": {...}, "experiments": [{"id", "shape": "tri" (a named
 /// shape) or {"sphere_radius_m", "centers_m" | "angles"}, "sphere_radius_m" (for a named
 /// shape, default 0.0025), "confining_pressure_Pa", "n_particles", "strain_rate_per_s",
-/// "final_strain"}], "measurement": {...}}. Unknown keys and bad values throw InputError
-/// naming the key path.
+/// "final_strain", "unload_reload": [{"at_strain", "amplitude"}]}], "measurement": {...,
+/// "initial_packing_fraction": bool, "packing_fraction_uncertainty", "cycle_strain_step"}}.
+/// The model may prepare its packings differently from the model under test (e.g.
+/// "model": {"protocol": {"packing": {"friction": 0.25}}}). Unknown keys and bad values
+/// throw InputError naming the key path.
 [[nodiscard]] SyntheticSpec synthetic_spec_from_json(const nlohmann::json& j, const std::string& where = "spec");
 
 /// Simulates every experiment under spec.model with the "lab" seeds, averages the samples,
-/// resamples on the strain grid, adds the measurement noise. The description records the
+/// resamples on the strain grid (and each cycle on its own grid of cycle_strain_step from the
+/// simulated reversal), adds the measurement noise, records the initial packing fraction if
+/// asked. The description records the
 /// model, the seeds and the noise (so the truth is documented with the data). A failed lab
 /// run throws InputError naming the experiment (a synthetic dataset with a hole is useless).
 [[nodiscard]] Dataset synthesize_dataset(ExperimentSimulator& simulator, const SyntheticSpec& spec);
