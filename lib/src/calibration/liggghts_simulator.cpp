@@ -550,6 +550,15 @@ std::vector<PreparationOutcome> LiggghtsSimulator::prepare(const std::vector<con
     }
     const std::string pkey = packing_key(full, particle_for(e), probe_engine_seeds(e, spec.options));
     const std::optional<PackingCurve> known = prep_cache_.find(pkey);
+    if (auto done = prep_cache_.find_result(key)) {  // searched before, in this output folder
+      o.search = *done;
+      if (known) o.search.curve = *known;
+      if (o.search.usable()) o.packing_friction = o.search.friction;
+      o.reused = true;
+      std::lock_guard<std::mutex> lock(mutex_);
+      matched_[key] = o;
+      continue;
+    }
     double start = std::clamp(o.packing_friction, lo, hi);
     std::optional<double> hint;
     std::optional<int> budget;
@@ -594,6 +603,7 @@ std::vector<PreparationOutcome> LiggghtsSimulator::prepare(const std::vector<con
                        {"n_particles", e.n_particles},
                        {"probe_seeds", spec.options.probe_seeds},
                        {"effects", to_json(model)["effects"]}});
+    prep_cache_.store_result(a.match, o.search);
     std::lock_guard<std::mutex> lock(mutex_);
     matched_[a.match] = o;
   }

@@ -383,6 +383,31 @@ json to_json(const PreparationResult& r) {
           {"curve", to_json(r.curve)}};
 }
 
+PreparationResult preparation_result_from_json(const json& j, const std::string& where) {
+  if (!j.is_object()) throw InputError(where, "must be an object", j.dump());
+  auto opt = [&](const char* key) -> std::optional<double> {
+    return j.contains(key) && j[key].is_number() ? std::optional<double>(j[key].get<double>()) : std::nullopt;
+  };
+  PreparationResult r;
+  r.status = j.value("status", std::string("failed"));
+  r.message = j.value("message", std::string());
+  r.target = j.value("target_packing_fraction", 0.0);
+  r.tolerance = j.value("tolerance", 0.0);
+  r.friction = j.value("packing_friction", 0.0);
+  r.packing_fraction = opt("expected_packing_fraction");
+  r.packing_fraction_se = opt("expected_packing_fraction_se");
+  if (j.contains("friction_bounds") && j["friction_bounds"].is_array() && j["friction_bounds"].size() == 2) {
+    r.min_friction = j["friction_bounds"][0].get<double>();
+    r.max_friction = j["friction_bounds"][1].get<double>();
+  }
+  r.densest = opt("densest");
+  r.loosest = opt("loosest");
+  r.new_probes = j.value("new_probes", 0);
+  r.core_seconds = j.value("core_seconds", 0.0);
+  if (j.contains("curve")) r.curve = packing_curve_from_json(j["curve"], where + ".curve");
+  return r;
+}
+
 json to_json(const PreparationOutcome& o) {
   json j = {{"method", o.method}, {"packing_friction", o.packing_friction}};
   if (o.method == "matched") {
@@ -407,9 +432,15 @@ PreparationCache::PreparationCache(fs::path file) : file_(std::move(file)) {
       curves_[key] = packing_curve_from_json(c, file_.string() + " curve " + key);
       if (c.contains("description")) descriptions_[key] = c["description"];
     }
+    if (j.contains("results") && j["results"].is_object())
+      for (const auto& [key, r] : j["results"].items()) {
+        (void)preparation_result_from_json(r, file_.string() + " result " + key);  // checks it reads back
+        results_[key] = r;
+      }
   } catch (const std::exception& e) {
     curves_.clear();
     descriptions_.clear();
+    results_.clear();
     warning_ = std::string("ignored the preparation cache: ") + e.what();
   }
 }
@@ -435,11 +466,29 @@ void PreparationCache::store(const std::string& key, const PackingCurve& curve, 
   save();
 }
 
+void PreparationCache::store_result(const std::string& match_key, const PreparationResult& result) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    json r = to_json(result);
+    r.erase("curve");
+    results_[match_key] = r;
+  }
+  save();
+}
+
+std::optional<PreparationResult> PreparationCache::find_result(const std::string& match_key) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (auto it = results_.find(match_key); it != results_.end()) return preparation_result_from_json(it->second);
+  return std::nullopt;
+}
+
 void PreparationCache::save() const {
   if (file_.empty()) return;
   json curves = json::array();
+  json results = json::object();
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    results = json(results_);
     for (const auto& [key, c] : curves_) {
       json e = to_json(c);
       e["key"] = key;
@@ -447,7 +496,7 @@ void PreparationCache::save() const {
       curves.push_back(e);
     }
   }
-  io::write_json(file_, {{"format", "granevo-preparation-cache"}, {"version", 1}, {"curves", curves}});
+  io::write_json(file_, {{"format", "granevo-preparation-cache"}, {"version", 1}, {"curves", curves}, {"results", results}});
 }
 
 // ------------------------------------------------------------------------------------------

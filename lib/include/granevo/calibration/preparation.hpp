@@ -148,6 +148,10 @@ public:
   [[nodiscard]] std::optional<PackingCurve> find(const std::string& key) const;
   /// Merges the curve's probes into the key's curve and saves (when there is a file).
   void store(const std::string& key, const PackingCurve& curve, const nlohmann::json& description = nullptr);
+  /// The result of a search by its match key (packing key + target + tolerance + bounds), so
+  /// that a repeated run answers it without searching again (the curve is not stored twice).
+  void store_result(const std::string& match_key, const PreparationResult& result);
+  [[nodiscard]] std::optional<PreparationResult> find_result(const std::string& match_key) const;
   [[nodiscard]] const std::string& warning() const { return warning_; }
   [[nodiscard]] const std::filesystem::path& file() const { return file_; }
   [[nodiscard]] std::size_t size() const;
@@ -158,6 +162,7 @@ private:
   mutable std::mutex mutex_;
   std::map<std::string, PackingCurve> curves_;
   std::map<std::string, nlohmann::json> descriptions_;
+  std::map<std::string, nlohmann::json> results_;
   std::string warning_;
 };
 
@@ -208,6 +213,8 @@ struct PreparationOutcome {
 [[nodiscard]] nlohmann::json to_json(const PackingCurve& curve);
 [[nodiscard]] PackingCurve packing_curve_from_json(const nlohmann::json& j, const std::string& where = "curve");
 [[nodiscard]] nlohmann::json to_json(const PreparationResult& result);
+/// Reads to_json(PreparationResult) back (the curve if present).
+[[nodiscard]] PreparationResult preparation_result_from_json(const nlohmann::json& j, const std::string& where = "result");
 [[nodiscard]] nlohmann::json to_json(const PreparationOutcome& outcome);
 
 /// "triangle trimers", "straight trimers", "dimers", "spheres", "4-sphere clumps", ... for
