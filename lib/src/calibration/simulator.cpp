@@ -128,6 +128,7 @@ ModelEvaluation evaluate_simulations(const Dataset& dataset, const std::vector<S
     ev.core_seconds += sim.core_seconds;
     ev.failed_replicates += static_cast<int>(sim.failures.size());
     ev.replacements.insert(ev.replacements.end(), sim.replacements.begin(), sim.replacements.end());
+    ev.preparation.push_back(sim.preparation);
     if (static_cast<int>(sim.replicates.size()) < options.min_replicates) {
       std::string why = e.id + ": " + std::to_string(sim.replicates.size()) + " of " +
                         std::to_string(options.seeds.size()) + " replicates succeeded, need " +
@@ -167,6 +168,9 @@ json to_json(const ModelEvaluation& ev) {
             {"replaced_replicates", replacements_json(ev.replacements)},
             {"core_seconds", ev.core_seconds}};
   if (ev.ok) j["comparison"] = to_json(ev.comparison);
+  json prep = json::array();
+  for (const auto& p : ev.preparation) prep.push_back(p ? to_json(*p) : json(nullptr));
+  j["preparation"] = prep;
   return j;
 }
 

@@ -7,6 +7,7 @@
 ///   if (ev.ok) std::cout << ev.comparison.stress_rmse_rel;
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,7 @@
 #include "granevo/calibration/curve.hpp"
 #include "granevo/calibration/dataset.hpp"
 #include "granevo/calibration/effect.hpp"
+#include "granevo/calibration/preparation.hpp"
 
 namespace granevo::calibration {
 
@@ -44,7 +46,9 @@ struct Simulation {
   std::vector<std::uint64_t> seeds;
   std::vector<ReplicateFailure> failures;
   std::vector<ReplicateReplacement> replacements;
-  double core_seconds = 0.0;
+  double core_seconds = 0.0;  ///< of the runs and of any preparation probes
+  /// How the packings were prepared (simulators that control the preparation set it).
+  std::optional<PreparationOutcome> preparation;
 };
 
 /// One model of a batch and the seeds to simulate it with.
@@ -117,6 +121,8 @@ struct ModelEvaluation {
   /// Per experiment, the seed of each replicate in bands[i] (pairs replicates of two models
   /// run with common random numbers).
   std::vector<std::vector<std::uint64_t>> replicate_seeds;
+  /// Per experiment: how its packings were prepared (unset if the simulator does not say).
+  std::vector<std::optional<PreparationOutcome>> preparation;
   int failed_replicates = 0;
   std::vector<ReplicateReplacement> replacements;  ///< replicates run again with a new seed
   double core_seconds = 0.0;
