@@ -190,3 +190,111 @@ TEST_CASE("models: JSON round trip, defaults filled, bad values named", "[unit][
   CHECK_THROWS_WITH(model_from_json(json::parse(R"({"effects": [{"name": "a", "parameters": {"p": "x"}}]})")),
                     Catch::Contains("model.effects[0].parameters.p"));
 }
+
+namespace {
+
+const char* kCapillary = R"({
+  "name": "wet",
+  "description": "Liquid bridges.",
+  "fragment": "wet.liggghts",
+  "parameters": [
+    {"name": "surface_tension_N_per_m", "unit": "N/m", "default": 0, "lower": 0.01, "upper": 0.5, "scale": "log", "limits": [0, null]}
+  ],
+  "constants": [
+    {"name": "liquid_content", "unit": "1", "default": 0.01, "lower": 1e-4, "upper": 0.1, "limits": [0, 1]},
+    {"name": "contact_angle_deg", "unit": "deg", "default": 0, "lower": 0, "upper": 80, "limits": [0, 180]}
+  ]
+})";
+
+}  // namespace
+
+TEST_CASE("constants: physical settings a model states and a calibration never fits", "[unit][calibration]") {
+  std::vector<std::string> problems;
+  const EffectDescription wet = parse_effect(json::parse(kCapillary), "wet.json", problems);
+  REQUIRE(problems.empty());
+  REQUIRE(wet.constants.size() == 2);
+  CHECK(wet.find_setting("liquid_content") == &wet.constants[0]);
+  CHECK(wet.find_setting("surface_tension_N_per_m") == &wet.parameters[0]);
+  CHECK(wet.find_setting("nothing") == nullptr);
+  CHECK(wet.constants[1].limit_max == 180.0);
+  CHECK_FALSE(wet.parameters[0].limit_max.has_value());
+  // Round trip keeps constants and limits.
+  const EffectDescription again = parse_effect(to_json(wet), "again", problems);
+  CHECK(problems.empty());
+  CHECK(to_json(again) == to_json(wet));
+  CHECK(to_json(wet)["constants"][0]["limits"] == json::parse("[0, 1]"));
+  CHECK(to_json(wet)["parameters"][0]["limits"] == json::parse("[0, null]"));
+  // The search space holds the fitted parameter only: one dimension, one charge.
+  const ParameterSpace space({wet});
+  CHECK(space.dimension() == 1);
+  CHECK(space.names() == std::vector<std::string>{"wet.surface_tension_N_per_m"});
+  // A model sets a constant like a parameter; missing ones take their default; bounds checked.
+  const EffectLibrary lib({wet});
+  const ModelSpec m = complete_model(
+      model_from_json(json::parse(R"({"effects": [{"name": "wet", "parameters": {"surface_tension_N_per_m": 0.07, "contact_angle_deg": 30}}]})")),
+      lib);
+  CHECK(m.effects[0].parameters.at("liquid_content") == 0.01);
+  CHECK(m.effects[0].parameters.at("contact_angle_deg") == 30.0);
+  CHECK_THROWS_WITH(complete_model(model_from_json(json::parse(
+                                       R"({"effects": [{"name": "wet", "parameters": {"contact_angle_deg": 120}}]})")),
+                                   lib),
+                    Catch::Contains("model.effects[0].parameters.contact_angle_deg") && Catch::Contains("[0, 80] deg") &&
+                        Catch::Contains("120"));
+  CHECK_THROWS_WITH(complete_model(model_from_json(json::parse(R"({"effects": [{"name": "wet", "parameters": {"volume": 1}}]})")), lib),
+                    Catch::Contains("liquid_content (constant)"));
+  // A calibration step replaces the fitted values and keeps the user's constants.
+  const ModelSpec stepped = m.with(space.settings({0.2}).front());
+  CHECK(stepped.effects[0].parameters.at("surface_tension_N_per_m") == 0.2);
+  CHECK(stepped.effects[0].parameters.at("contact_angle_deg") == 30.0);
+}
+
+TEST_CASE("limits, bounds and defaults are checked before any run, naming file, line and key", "[unit][calibration]") {
+  const fs::path dir = scratch("limits");
+  // Line numbers: 1 "{", 2 name, ...; the parameter objects start on lines 6 and 8.
+  io::write_text(dir / "wide.json", R"({
+  "name": "wide",
+  "description": "A user's copy of an effect with its bounds widened past what is physical.",
+  "fragment": "wide.liggghts",
+  "parameters": [
+    {"name": "angle_deg", "unit": "deg", "default": 0, "lower": 0, "upper": 200,
+     "limits": [0, 180]},
+    {"name": "mu", "unit": "1", "default": -0.1, "lower": -0.5, "upper": 1, "limits": [0, null]},
+    {"name": "k", "unit": "1", "default": 1, "lower": 0.5, "upper": 2, "limits": [3, 1]}
+  ],
+  "constants": [
+    {"name": "angle_deg", "unit": "1", "default": 0.5, "lower": 0, "upper": 1},
+    {"name": "c", "unit": "1", "default": 5, "lower": 0, "upper": 1, "scale": "log"}
+  ]
+})");
+  io::write_text(dir / "wide.liggghts", "#\n");
+  try {
+    (void)EffectLibrary::load({dir});
+    FAIL("no error");
+  } catch (const EffectError& e) {
+    const auto& p = e.problems();
+    INFO([&] { std::string s; for (const auto& x : p) s += x + "\n"; return s; }());
+    auto has = [&](const std::string& text) {
+      return std::any_of(p.begin(), p.end(), [&](const std::string& s) { return s.find(text) != std::string::npos; });
+    };
+    const std::string f = (dir / "wide.json").string();
+    CHECK(has(f + ":6: parameters[0].upper: lies outside the limits [0, 180] deg"));
+    CHECK(has(f + ":8: parameters[1].lower: lies outside the limits [0, inf]"));
+    CHECK(has(f + ":8: parameters[1].default: lies outside the limits"));
+    CHECK(has(f + ":9: parameters[2].limits: max must be > min"));
+    CHECK(has(f + ":12: constants[0].name: duplicate name"));
+    CHECK(has(f + ":13: constants[1].default: must lie in [lower, upper] = [0, 1], got 5"));
+    CHECK(has(f + ":13: constants[1].scale: unknown key"));
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("JSON key lines: every key and array element with its line", "[unit][calibration]") {
+  const JsonLines lines = json_key_lines("{\n  \"a\": 1,\n  \"b\": [\n    {\"c\": \"x}\\\"\",\n     \"d\": [1,\n 2]}\n  ]\n}\n");
+  CHECK(lines.at("a") == 2);
+  CHECK(lines.at("b") == 3);
+  CHECK(lines.at("b[0]") == 4);
+  CHECK(lines.at("b[0].c") == 4);
+  CHECK(lines.at("b[0].d") == 5);
+  CHECK(lines.at("b[0].d[1]") == 6);
+  CHECK(json_key_lines("[1, 2").size() == 2);  // unfinished: what was read
+}

@@ -217,3 +217,14 @@ TEST_CASE("an effect folder whose fragment disagrees with its description lists 
   }
   fs::remove_all(dir);
 }
+
+TEST_CASE("expressions: trigonometry and value_or for a key an earlier effect may have set", "[unit][calibration]") {
+  const Variables v{{"contact.properties.UnloadingStiffness", 3.0}, {"theta", M_PI / 3}};
+  CHECK(evaluate_expression("cos(theta) + sin(0) + tan(0)", v, "t") == Approx(0.5));
+  CHECK(evaluate_expression("value_or(contact.properties.UnloadingStiffness, 1)", v, "t") == 3.0);
+  CHECK(evaluate_expression("2 * value_or(contact.properties.pullOffForce.grain, -0.5)", v, "t") == -1.0);
+  // The optional name is not a name the expression needs (a fragment check does not ask for it).
+  CHECK(expression_names("value_or(a.b, c) + d", "t") == std::vector<std::string>{"c", "d"});
+  CHECK_THROWS_WITH(evaluate_expression("value_or(1, 2)", v, "t"), Catch::Contains("value_or takes a name first"));
+  CHECK_THROWS_WITH(evaluate_expression("value_or(a)", v, "t"), Catch::Contains("value_or takes two arguments"));
+}

@@ -1,6 +1,6 @@
 granevo_add_module(calibration
   SOURCES stats.cpp curve.cpp dataset.cpp comparison.cpp locate.cpp effect.cpp selection.cpp simulator.cpp
-          diagnosis.cpp expression.cpp effect_fragment.cpp minimiser.cpp report.cpp synthetic.cpp
+          diagnosis.cpp expression.cpp effect_fragment.cpp effect_styles.cpp minimiser.cpp report.cpp synthetic.cpp
   PUBLIC_DEPS granevo::geometry granevo::io granevo::opt nlohmann_json::nlohmann_json Eigen3::Eigen)
 # The LIGGGHTS-backed simulator needs the DEM module (built with GRANEVO_WITH_LIGGGHTS).
 if(TARGET granevo_dem)

@@ -1,10 +1,13 @@
 #include "granevo/calibration/effect.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <functional>
 #include <set>
 
 #include "granevo/calibration/effect_fragment.hpp"
+#include "granevo/calibration/effect_styles.hpp"
 #include "granevo/io/files.hpp"
 
 namespace granevo::calibration {
@@ -15,9 +18,10 @@ using nlohmann::json;
 namespace {
 
 const std::vector<std::string> kEffectKeys = {"name", "description", "fragment", "touches",
-                                              "signatures", "parameters", "notes"};
-const std::vector<std::string> kParameterKeys = {"name",  "unit",  "description", "default",
-                                                 "lower", "upper", "scale",       "default_from"};
+                                              "signatures", "parameters", "constants", "notes"};
+const std::vector<std::string> kParameterKeys = {"name",  "unit",  "description", "default",     "lower",
+                                                 "upper", "scale", "default_from", "limits"};
+const std::vector<std::string> kConstantKeys = {"name", "unit", "description", "default", "lower", "upper", "limits"};
 
 std::string join(const std::vector<std::string>& items) {
   std::string out;
@@ -47,8 +51,21 @@ bool protocol_key(const std::string& s) {
 struct Checker {
   std::string display;
   std::vector<std::string>& problems;
+  const JsonLines* lines = nullptr;
+  // The line of `key`, or of the nearest enclosing key that has one (a missing key: its object).
+  std::string where(const std::string& key) const {
+    if (!lines) return display;
+    std::string k = key;
+    while (true) {
+      if (auto it = lines->find(k); it != lines->end()) return display + ":" + std::to_string(it->second);
+      const auto cut = k.find_last_of(".[");
+      if (cut == std::string::npos || cut == 0) break;
+      k = k.substr(0, cut);
+    }
+    return display;
+  }
   void problem(const std::string& key, const std::string& message, const json* value = nullptr) {
-    problems.push_back(display + ": " + key + ": " + message + (value ? ", got " + value->dump() : ""));
+    problems.push_back(where(key) + ": " + key + ": " + message + (value ? ", got " + value->dump() : ""));
   }
   void keys(const json& object, const std::string& where, const std::vector<std::string>& known) {
     for (const auto& [key, value] : object.items())
@@ -103,6 +120,13 @@ const std::vector<std::string>& signature_names() {
   return names;
 }
 
+const EffectParameter* EffectDescription::find_setting(const std::string& p) const {
+  for (const auto* list : {&parameters, &constants})
+    for (const auto& x : *list)
+      if (x.name == p) return &x;
+  return nullptr;
+}
+
 const EffectParameter& EffectDescription::parameter(const std::string& p) const {
   for (const auto& x : parameters)
     if (x.name == p) return x;
@@ -120,8 +144,9 @@ EffectError::EffectError(std::vector<std::string> problems)
       }()),
       problems_(std::move(problems)) {}
 
-EffectDescription parse_effect(const json& j, const std::string& display, std::vector<std::string>& problems) {
-  Checker check{display, problems};
+EffectDescription parse_effect(const json& j, const std::string& display, std::vector<std::string>& problems,
+                               const JsonLines* lines) {
+  Checker check{display, problems, lines};
   EffectDescription e;
   if (!j.is_object()) {
     check.problem("(top level)", "must be an object with name, description, fragment and parameters");
@@ -155,77 +180,173 @@ EffectDescription parse_effect(const json& j, const std::string& display, std::v
   }
   if (auto n = check.string(j, "", "notes", false)) e.notes = *n;
 
-  if (!j.contains("parameters")) {
-    check.problem("parameters", "missing (an array, possibly empty)");
-    return e;
-  }
-  const json& ps = j.at("parameters");
-  if (!ps.is_array()) {
-    check.problem("parameters", "must be an array", &ps);
-    return e;
-  }
+  if (!j.contains("parameters")) check.problem("parameters", "missing (an array, possibly empty)");
   std::set<std::string> seen;
-  for (std::size_t i = 0; i < ps.size(); ++i) {
-    const std::string where = "parameters[" + std::to_string(i) + "].";
-    const json& p = ps[i];
-    if (!p.is_object()) {
-      check.problem("parameters[" + std::to_string(i) + "]", "must be an object", &p);
-      continue;
+  auto read_list = [&](const std::string& list, bool constants, std::vector<EffectParameter>& out) {
+    if (!j.contains(list)) return;
+    const json& ps = j.at(list);
+    if (!ps.is_array()) {
+      check.problem(list, "must be an array", &ps);
+      return;
     }
-    check.keys(p, where, kParameterKeys);
-    EffectParameter x;
-    if (auto name = check.string(p, where, "name", true)) {
-      if (!parameter_identifier(*name))
-        check.problem(where + "name", "must be letters, digits and '_', starting with a lower-case letter", &p.at("name"));
-      else if (!seen.insert(*name).second) check.problem(where + "name", "duplicate parameter name", &p.at("name"));
-      x.name = *name;
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      const std::string where = list + "[" + std::to_string(i) + "].";
+      const json& p = ps[i];
+      if (!p.is_object()) {
+        check.problem(list + "[" + std::to_string(i) + "]", "must be an object", &p);
+        continue;
+      }
+      check.keys(p, where, constants ? kConstantKeys : kParameterKeys);
+      EffectParameter x;
+      if (auto name = check.string(p, where, "name", true)) {
+        if (!parameter_identifier(*name))
+          check.problem(where + "name", "must be letters, digits and '_', starting with a lower-case letter", &p.at("name"));
+        else if (!seen.insert(*name).second)
+          check.problem(where + "name", "duplicate name (parameters and constants share one namespace)", &p.at("name"));
+        x.name = *name;
+      }
+      if (auto unit = check.string(p, where, "unit", true)) {
+        if (unit->empty()) check.problem(where + "unit", "must not be empty (\"1\" for dimensionless)");
+        x.unit = *unit;
+      }
+      if (auto d = check.string(p, where, "description", false)) x.description = *d;
+      if (auto sc = constants ? std::nullopt : check.string(p, where, "scale", false)) {
+        if (*sc == "log") x.scale = ParameterScale::Log;
+        else if (*sc != "lin") check.problem(where + "scale", "must be \"lin\" or \"log\"", &p.at("scale"));
+      }
+      if (auto from = constants ? std::nullopt : check.string(p, where, "default_from", false)) {
+        if (!protocol_key(*from))
+          check.problem(where + "default_from", "must be a dotted protocol key such as contact.friction", &p.at("default_from"));
+        x.default_from = *from;
+      }
+      if (p.contains("limits")) {
+        const json& l = p.at("limits");
+        auto end_ok = [](const json& v) { return v.is_null() || (v.is_number() && std::isfinite(v.get<double>())); };
+        if (!l.is_array() || l.size() != 2 || !end_ok(l[0]) || !end_ok(l[1])) {
+          check.problem(where + "limits", "must be [min, max] (numbers, null for an open end)", &l);
+        } else {
+          if (l[0].is_number()) x.limit_min = l[0].get<double>();
+          if (l[1].is_number()) x.limit_max = l[1].get<double>();
+          if (x.limit_min && x.limit_max && !(*x.limit_max > *x.limit_min))
+            check.problem(where + "limits", "max must be > min", &l);
+        }
+      }
+      const auto def = check.number(p, where, "default");
+      const auto lo = check.number(p, where, "lower");
+      const auto hi = check.number(p, where, "upper");
+      if (def) x.default_value = *def;
+      if (lo) x.lower = *lo;
+      if (hi) x.upper = *hi;
+      if (lo && hi && !(*hi > *lo)) check.problem(where + "upper", "must be > lower (" + to_message(*lo) + ")", &p.at("upper"));
+      if (lo && x.scale == ParameterScale::Log && !(*lo > 0.0))
+        check.problem(where + "lower", "must be > 0 on a log scale", &p.at("lower"));
+      if (def && lo && hi && *hi > *lo) {
+        const bool inside = *def >= *lo && *def <= *hi;
+        const bool log_off = !constants && x.scale == ParameterScale::Log && *def == 0.0;
+        if (!inside && !log_off)
+          check.problem(where + "default",
+                        "must lie in [lower, upper] = [" + to_message(*lo) + ", " + to_message(*hi) + "]" +
+                            (constants ? "" : " (or be 0, meaning off, on a log scale)"),
+                        &p.at("default"));
+      }
+      // Physical limits: the default (the off value) and the search bounds must be admissible.
+      const std::string limits = "[" + (x.limit_min ? to_message(*x.limit_min) : std::string("-inf")) + ", " +
+                                 (x.limit_max ? to_message(*x.limit_max) : std::string("inf")) + "]" +
+                                 (x.unit.empty() || x.unit == "1" ? "" : " " + x.unit);
+      auto outside = [&](double v) { return (x.limit_min && v < *x.limit_min) || (x.limit_max && v > *x.limit_max); };
+      for (const char* key : {"lower", "upper", "default"}) {
+        const std::optional<double>& v = std::string(key) == "lower" ? lo : std::string(key) == "upper" ? hi : def;
+        if (v && outside(*v))
+          check.problem(where + key, "lies outside the limits " + limits + " where the quantity is meaningful", &p.at(key));
+      }
+      out.push_back(x);
     }
-    if (auto unit = check.string(p, where, "unit", true)) {
-      if (unit->empty()) check.problem(where + "unit", "must not be empty (\"1\" for dimensionless)");
-      x.unit = *unit;
-    }
-    if (auto d = check.string(p, where, "description", false)) x.description = *d;
-    if (auto s = check.string(p, where, "scale", false)) {
-      if (*s == "log") x.scale = ParameterScale::Log;
-      else if (*s != "lin") check.problem(where + "scale", "must be \"lin\" or \"log\"", &p.at("scale"));
-    }
-    if (auto from = check.string(p, where, "default_from", false)) {
-      if (!protocol_key(*from))
-        check.problem(where + "default_from", "must be a dotted protocol key such as contact.friction", &p.at("default_from"));
-      x.default_from = *from;
-    }
-    const auto def = check.number(p, where, "default");
-    const auto lo = check.number(p, where, "lower");
-    const auto hi = check.number(p, where, "upper");
-    if (def) x.default_value = *def;
-    if (lo) x.lower = *lo;
-    if (hi) x.upper = *hi;
-    if (lo && hi && !(*hi > *lo)) check.problem(where + "upper", "must be > lower (" + to_message(*lo) + ")", &p.at("upper"));
-    if (lo && x.scale == ParameterScale::Log && !(*lo > 0.0))
-      check.problem(where + "lower", "must be > 0 on a log scale", &p.at("lower"));
-    if (def && lo && hi && *hi > *lo) {
-      const bool inside = *def >= *lo && *def <= *hi;
-      const bool log_off = x.scale == ParameterScale::Log && *def == 0.0;
-      if (!inside && !log_off)
-        check.problem(where + "default",
-                      "must lie in [lower, upper] = [" + to_message(*lo) + ", " + to_message(*hi) +
-                          "] (or be 0, meaning off, on a log scale)",
-                      &p.at("default"));
-    }
-    e.parameters.push_back(x);
-  }
+  };
+  read_list("parameters", false, e.parameters);
+  read_list("constants", true, e.constants);
   return e;
+}
+
+JsonLines json_key_lines(const std::string& text) {
+  JsonLines out;
+  std::size_t i = 0;
+  int line = 1;
+  auto skip = [&] {
+    while (i < text.size() && std::isspace(static_cast<unsigned char>(text[i]))) {
+      if (text[i] == '\n') ++line;
+      ++i;
+    }
+  };
+  auto string_token = [&]() -> std::string {  // at '"'
+    std::string s;
+    ++i;
+    while (i < text.size() && text[i] != '"') {
+      if (text[i] == '\\' && i + 1 < text.size()) {
+        s += text[i + 1];
+        i += 2;
+        continue;
+      }
+      if (text[i] == '\n') ++line;
+      s += text[i++];
+    }
+    ++i;
+    return s;
+  };
+  std::function<void(const std::string&)> value = [&](const std::string& path) {
+    skip();
+    if (i >= text.size()) return;
+    if (!path.empty()) out.emplace(path, line);
+    const char c = text[i];
+    if (c == '{') {
+      ++i;
+      while (true) {
+        skip();
+        if (i >= text.size() || text[i] == '}') break;
+        if (text[i] != '"') return;  // not JSON: stop
+        const int key_line = line;
+        const std::string key = string_token();
+        const std::string sub = path.empty() ? key : path + "." + key;
+        out.emplace(sub, key_line);
+        skip();
+        if (i < text.size() && text[i] == ':') ++i;
+        value(sub);
+        skip();
+        if (i < text.size() && text[i] == ',') ++i;
+      }
+      ++i;
+    } else if (c == '[') {
+      ++i;
+      for (int k = 0;; ++k) {
+        skip();
+        if (i >= text.size() || text[i] == ']') break;
+        value(path + "[" + std::to_string(k) + "]");
+        skip();
+        if (i < text.size() && text[i] == ',') ++i;
+      }
+      ++i;
+    } else if (c == '"') {
+      (void)string_token();
+    } else {
+      while (i < text.size() && !std::isspace(static_cast<unsigned char>(text[i])) && text[i] != ',' && text[i] != '}' &&
+             text[i] != ']')
+        ++i;
+    }
+  };
+  value("");
+  return out;
 }
 
 EffectDescription load_effect(const fs::path& path, bool check_fragment) {
   std::vector<std::string> problems;
   json j;
+  JsonLines lines;
   try {
     j = io::read_json(path);
+    lines = json_key_lines(io::read_text(path));
   } catch (const std::exception& ex) {
     throw EffectError({ex.what()});
   }
-  EffectDescription e = parse_effect(j, path.string(), problems);
+  EffectDescription e = parse_effect(j, path.string(), problems, &lines);
   e.folder = path.parent_path();
   if (!e.name.empty() && e.name != path.stem().string())
     problems.push_back(path.string() + ": name: must equal the file name '" + path.stem().string() + "', got \"" +
@@ -238,6 +359,8 @@ EffectDescription load_effect(const fs::path& path, bool check_fragment) {
       // The fragment's own syntax, and its agreement with the description (touches, parameters).
       const EffectFragment f = parse_fragment(io::read_text(e.fragment_path()), e.fragment_path().string(), problems);
       calibration::check_fragment(e, f, problems);
+      // The LIGGGHTS contact models it names, against the installed build.
+      check_fragment_styles(f, installed_liggghts_styles(), problems);
     }
   }
   if (!problems.empty()) throw EffectError(std::move(problems));
@@ -245,20 +368,26 @@ EffectDescription load_effect(const fs::path& path, bool check_fragment) {
 }
 
 json to_json(const EffectDescription& e) {
-  json params = json::array();
-  for (const auto& p : e.parameters) {
-    json pj = {{"name", p.name},   {"unit", p.unit},   {"default", p.default_value},
-               {"lower", p.lower}, {"upper", p.upper}, {"scale", p.scale == ParameterScale::Log ? "log" : "lin"}};
-    if (!p.description.empty()) pj["description"] = p.description;
-    if (!p.default_from.empty()) pj["default_from"] = p.default_from;
-    params.push_back(pj);
-  }
+  auto list = [](const std::vector<EffectParameter>& ps, bool constants) {
+    json out = json::array();
+    for (const auto& p : ps) {
+      json pj = {{"name", p.name}, {"unit", p.unit}, {"default", p.default_value}, {"lower", p.lower}, {"upper", p.upper}};
+      if (!constants) pj["scale"] = p.scale == ParameterScale::Log ? "log" : "lin";
+      if (!p.description.empty()) pj["description"] = p.description;
+      if (!p.default_from.empty()) pj["default_from"] = p.default_from;
+      if (p.limit_min || p.limit_max)
+        pj["limits"] = {p.limit_min ? json(*p.limit_min) : json(nullptr), p.limit_max ? json(*p.limit_max) : json(nullptr)};
+      out.push_back(pj);
+    }
+    return out;
+  };
   json j = {{"name", e.name},
             {"description", e.description},
             {"fragment", e.fragment},
             {"touches", e.touches},
             {"signatures", e.signatures},
-            {"parameters", params}};
+            {"parameters", list(e.parameters, false)}};
+  if (!e.constants.empty()) j["constants"] = list(e.constants, true);
   if (!e.notes.empty()) j["notes"] = e.notes;
   return j;
 }
@@ -321,8 +450,11 @@ std::vector<std::string> EffectLibrary::names() const {
 ModelSpec ModelSpec::with(const EffectSetting& setting) const {
   ModelSpec out = *this;
   auto it = std::find_if(out.effects.begin(), out.effects.end(), [&](const auto& s) { return s.effect == setting.effect; });
-  if (it != out.effects.end()) *it = setting;
-  else out.effects.push_back(setting);
+  if (it != out.effects.end()) {
+    for (const auto& [name, value] : setting.parameters) it->parameters[name] = value;
+  } else {
+    out.effects.push_back(setting);
+  }
   return out;
 }
 
@@ -386,10 +518,11 @@ ModelSpec complete_model(const ModelSpec& model, const EffectLibrary& library, c
       throw InputError(at + ".name", "must be one of: " + join(library.names()), "\"" + s.effect + "\"");
     const auto& d = library.get(s.effect);
     for (const auto& [key, value] : s.parameters) {
-      const auto it = std::find_if(d.parameters.begin(), d.parameters.end(), [&](const auto& p) { return p.name == key; });
-      if (it == d.parameters.end()) {
+      const EffectParameter* it = d.find_setting(key);
+      if (!it) {
         std::vector<std::string> names;
         for (const auto& p : d.parameters) names.push_back(p.name);
+        for (const auto& p : d.constants) names.push_back(p.name + " (constant)");
         throw InputError(at + ".parameters." + key, "is not a parameter of " + s.effect + " (" + join(names) + ")",
                          to_message(value));
       }
@@ -398,8 +531,9 @@ ModelSpec complete_model(const ModelSpec& model, const EffectLibrary& library, c
                          "must lie in [" + to_message(it->lower) + ", " + to_message(it->upper) + "] " + it->unit,
                          to_message(value));
     }
-    for (const auto& p : d.parameters)
-      if (!s.parameters.count(p.name)) s.parameters[p.name] = p.default_value;
+    for (const auto* list : {&d.parameters, &d.constants})
+      for (const auto& p : *list)
+        if (!s.parameters.count(p.name)) s.parameters[p.name] = p.default_value;
   }
   return out;
 }

@@ -78,6 +78,7 @@ EffectFragment parse_fragment(const std::string& text, const std::string& displa
   std::string line;
   int number = 0;
   FragmentHook* hook = nullptr;
+  bool skipping = false;  // the text of an unknown hook (reported once, at its #@hook line)
   auto problem = [&](const std::string& message) { problems.push_back(display + ":" + std::to_string(number) + ": " + message); };
   auto check_placeholders = [&](const std::string& s) {
     std::string error;
@@ -135,10 +136,12 @@ EffectFragment parse_fragment(const std::string& text, const std::string& displa
       if (std::find(hooks.begin(), hooks.end(), name) == hooks.end()) {
         problem("#@hook: unknown hook '" + name + "' (hooks: setup, after_packing, before_shear, finish)");
         hook = nullptr;
+        skipping = true;
         continue;
       }
       f.hooks.push_back({name, "", number + 1});
       hook = &f.hooks.back();
+      skipping = false;
       continue;
     }
     if (t.rfind("#@", 0) == 0) {
@@ -146,7 +149,7 @@ EffectFragment parse_fragment(const std::string& text, const std::string& displa
       continue;
     }
     if (!hook) {
-      if (!t.empty() && t[0] != '#') problem("deck text before the first '#@hook NAME' line: '" + t + "'");
+      if (!skipping && !t.empty() && t[0] != '#') problem("deck text before the first '#@hook NAME' line: '" + t + "'");
       continue;
     }
     check_placeholders(line);
@@ -158,6 +161,7 @@ EffectFragment parse_fragment(const std::string& text, const std::string& displa
 void check_fragment(const EffectDescription& effect, const EffectFragment& fragment, std::vector<std::string>& problems) {
   std::set<std::string> known;
   for (const auto& p : effect.parameters) known.insert(p.name);
+  for (const auto& p : effect.constants) known.insert(p.name);
   auto check_expression = [&](const std::string& expression, int line) {
     std::vector<std::string> names;
     try {
@@ -169,7 +173,7 @@ void check_fragment(const EffectDescription& effect, const EffectFragment& fragm
       if (n.find('.') == std::string::npos && !known.count(n))
         problems.push_back(fragment.display + ":" + std::to_string(line) + ": '" + expression + "': '" + n +
                            "' is not a parameter of " + effect.name +
-                           " nor a #@let above (names with a '.' are protocol keys or derived.*)");
+                           ", nor one of its constants or a #@let above (names with a '.' are protocol keys or derived.*)");
   };
   auto check_text = [&](const std::string& text, int line) {
     for (const auto& p : placeholders(text, nullptr)) check_expression(p.expression, line);

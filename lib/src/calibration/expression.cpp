@@ -98,13 +98,28 @@ private:
     const std::size_t start = i_;
     while (i_ < s_.size() && name_char(s_[i_])) ++i_;
     const std::string name = s_.substr(start, i_ - start);
-    if (accept('(')) return call(name);
+    if (accept('(')) return name == "value_or" ? value_or() : call(name);
     if (name == "pi") return M_PI;
     names.push_back(name);
     if (!vars_) return 1.0;
     const auto it = vars_->find(name);
     if (it == vars_->end()) fail("unknown name '" + name + "'");
     return it->second;
+  }
+  // value_or(NAME, FALLBACK): NAME's value if it is defined, else FALLBACK. NAME is optional by
+  // design, so it is not listed among the names an expression needs.
+  double value_or() {
+    skip();
+    const std::size_t start = i_;
+    if (i_ >= s_.size() || !name_start(s_[i_])) fail("value_or takes a name first: value_or(NAME, FALLBACK)");
+    while (i_ < s_.size() && name_char(s_[i_])) ++i_;
+    const std::string name = s_.substr(start, i_ - start);
+    if (!accept(',')) fail("value_or takes two arguments: value_or(NAME, FALLBACK)");
+    const double fallback = expression();
+    if (!accept(')')) fail("missing ')' after the arguments of value_or");
+    if (!vars_) return 1.0;
+    const auto it = vars_->find(name);
+    return it == vars_->end() ? fallback : it->second;
   }
   double call(const std::string& name) {
     std::vector<double> args;
@@ -121,6 +136,9 @@ private:
     if (name == "exp") return need(1), std::exp(args[0]);
     if (name == "log") return need(1), std::log(args[0]);
     if (name == "abs") return need(1), std::abs(args[0]);
+    if (name == "cos") return need(1), std::cos(args[0]);
+    if (name == "sin") return need(1), std::sin(args[0]);
+    if (name == "tan") return need(1), std::tan(args[0]);
     if (name == "round") return need(1), std::round(args[0]);
     if (name == "floor") return need(1), std::floor(args[0]);
     if (name == "ceil") return need(1), std::ceil(args[0]);
@@ -131,7 +149,7 @@ private:
       for (double a : args) v = name == "min" ? std::min(v, a) : std::max(v, a);
       return v;
     }
-    fail("unknown function '" + name + "' (known: sqrt, cbrt, exp, log, abs, round, floor, ceil, pow, min, max)");
+    fail("unknown function '" + name + "' (known: sqrt, cbrt, exp, log, abs, cos, sin, tan (radians), round, floor, ceil, pow, min, max, value_or)");
   }
 };
 

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,11 @@ struct EffectParameter {
   /// (bind_protocol_defaults in effect_fragment.hpp). `default_value` is then the value for
   /// the DEM module's stock protocol.
   std::string default_from;
+  /// Where the quantity is physically meaningful or the LIGGGHTS model accepts it (a contact
+  /// angle in [0, 180] degrees, a friction coefficient >= 0): default and bounds must lie
+  /// inside, so a user who widens the bounds of a copied effect is told before any run.
+  /// JSON "limits": [min, max], null for an open end.
+  std::optional<double> limit_min, limit_max;
 };
 
 /// Observable signatures an effect is expected to leave; they decide which measurement is
@@ -46,11 +52,18 @@ struct EffectDescription {
   std::vector<std::string> touches;     ///< protocol keys the fragment changes ("contact.friction")
   std::vector<std::string> signatures;  ///< from signature_names()
   std::vector<EffectParameter> parameters;
+  /// Physical settings the fragment uses but calibration does not fit (a capillary bridge's
+  /// liquid content and contact angle: measured by the user, not inferred from a triaxial
+  /// curve). A model sets them like parameters (effects[].parameters.NAME); otherwise they are
+  /// at their default. They never make an effect "on" and are not charged as fitted parameters.
+  std::vector<EffectParameter> constants;
   std::string notes;
   std::filesystem::path folder;  ///< where the description was read (empty if built in memory)
 
   [[nodiscard]] std::filesystem::path fragment_path() const { return folder / fragment; }
   [[nodiscard]] const EffectParameter& parameter(const std::string& name) const;  ///< throws InputError
+  /// A parameter or constant by name, or nullptr.
+  [[nodiscard]] const EffectParameter* find_setting(const std::string& name) const;
 };
 
 /// Every problem found in effect descriptions, one per line: "PATH: key.path: message".
@@ -63,9 +76,16 @@ private:
   std::vector<std::string> problems_;
 };
 
-/// Parses and validates one description; `display` prefixes problems (appended, not thrown).
+/// Line numbers of the keys and array elements of a JSON text by key path
+/// ("parameters[1].default" -> 12), for messages that name the file, line and key.
+using JsonLines = std::map<std::string, int>;
+/// The text must be valid JSON (parse it first); anything unreadable yields what was found so far.
+[[nodiscard]] JsonLines json_key_lines(const std::string& text);
+
+/// Parses and validates one description; `display` prefixes problems (appended, not thrown),
+/// with the line of the key when `lines` (of the file's text) is given: "FILE:LINE: key: message".
 [[nodiscard]] EffectDescription parse_effect(const nlohmann::json& j, const std::string& display,
-                                             std::vector<std::string>& problems);
+                                             std::vector<std::string>& problems, const JsonLines* lines = nullptr);
 /// Reads PATH (a .json file); checks that its stem equals "name" and, if check_fragment,
 /// that the fragment exists beside it. Throws EffectError listing every problem.
 [[nodiscard]] EffectDescription load_effect(const std::filesystem::path& path, bool check_fragment = true);
@@ -102,7 +122,8 @@ struct ModelSpec {
   nlohmann::json protocol = nlohmann::json::object();
   std::vector<EffectSetting> effects;
 
-  /// The model with `setting` added, replacing an earlier setting of the same effect.
+  /// The model with `setting` added; for an effect already in the model, the setting's
+  /// parameters replace the earlier values and the others (e.g. constants the user set) stay.
   [[nodiscard]] ModelSpec with(const EffectSetting& setting) const;
   [[nodiscard]] const EffectSetting* find(const std::string& effect) const;
 };
@@ -110,9 +131,9 @@ struct ModelSpec {
 [[nodiscard]] nlohmann::json to_json(const ModelSpec& model);
 /// Parses a model; unknown keys and mistyped values throw InputError naming `where.key`.
 [[nodiscard]] ModelSpec model_from_json(const nlohmann::json& j, const std::string& where = "model");
-/// Checks every effect exists in the library and every parameter is known and within its
-/// bounds (or at its default); fills parameters not given with their defaults. Throws
-/// InputError naming where.effects[i].parameters.NAME.
+/// Checks every effect exists in the library and every parameter (or constant) is known and
+/// within its bounds (or at its default); fills parameters and constants not given with their
+/// defaults. Throws InputError naming where.effects[i].parameters.NAME.
 [[nodiscard]] ModelSpec complete_model(const ModelSpec& model, const EffectLibrary& library,
                                        const std::string& where = "model");
 

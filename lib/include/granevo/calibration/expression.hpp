@@ -3,7 +3,9 @@
 /// `{{derived.normal_stiffness_N_per_m / sqrt(0.5 * particles.sphere_radius_m * delta)}}`.
 /// Numbers, names (letters, digits, '_' and '.', starting with a letter), + - * / ^ (power,
 /// right-associative), unary minus, parentheses and the functions sqrt, cbrt, exp, log, abs,
-/// round, floor, ceil, pow(a, b), min(a, b, ...), max(a, b, ...).
+/// cos, sin, tan (radians), round, floor, ceil, pow(a, b), min(a, b, ...), max(a, b, ...), and
+/// value_or(NAME, FALLBACK): NAME's value where it is defined, else FALLBACK (a protocol key
+/// an earlier effect may have set, e.g. value_or(contact.properties.UnloadingStiffness, 1)).
 ///   double v = evaluate_expression("2 * pi * x", {{"x", 0.5}}, "friction.liggghts:12");
 #include <map>
 #include <string>
