@@ -3,7 +3,7 @@ if(GRANEVO_WITH_LIGGGHTS)
   target_sources(granevo_cli PRIVATE triaxial_command.cpp)
   # Model versus measurement (issue 6): compare, diagnose, calibrate.
   target_sources(granevo_cli PRIVATE calibration_cli.cpp compare_command.cpp diagnose_command.cpp calibrate_command.cpp
-                                     synthesize_command.cpp)
+                                     synthesize_command.cpp effects_command.cpp)
   target_compile_definitions(granevo_cli PRIVATE GRANEVO_WITH_DEM=1 GRANEVO_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   install(PROGRAMS ${PROJECT_SOURCE_DIR}/scripts/plot_stress_strain.py DESTINATION ${CMAKE_INSTALL_DATADIR}/granevo/scripts)
 endif()

@@ -19,5 +19,6 @@ void add_compare_command(CLI::App& app);    // model versus measurement
 void add_diagnose_command(CLI::App& app);
 void add_calibrate_command(CLI::App& app);
 void add_synthesize_command(CLI::App& app);
+void add_effects_command(CLI::App& app);     // the effect library, checked
 
 }  // namespace granevo::driver

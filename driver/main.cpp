@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   granevo::driver::add_diagnose_command(app);
   granevo::driver::add_calibrate_command(app);
   granevo::driver::add_synthesize_command(app);
+  granevo::driver::add_effects_command(app);
 #endif
   if (argc > 1 && argv[1][0] != '-') {
     bool known = false;
