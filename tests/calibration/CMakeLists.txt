@@ -6,5 +6,5 @@ granevo_add_tests(calibration
 # engine runs and the hidden-effect diagnoses ([dem]), the commands.
 if(TARGET granevo_dem)
   target_sources(test_calibration PRIVATE test_builtin_effects.cpp test_liggghts_dem.cpp test_calibration_cli.cpp
-                                          test_hidden_effects.cpp)
+                                          test_hidden_effects.cpp test_effects_command.cpp test_effects_dem.cpp)
 endif()

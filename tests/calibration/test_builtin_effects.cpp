@@ -51,10 +51,12 @@ TEST_CASE("effect fragments know exactly the deck's hooks", "[unit][calibration]
   CHECK(calibration::fragment_hooks() == dem::deck_hooks());
 }
 
-TEST_CASE("the built-in effect library holds the effects issue 6 asks for, each documented", "[unit][calibration]") {
+TEST_CASE("the built-in effect library holds the effects issues 6 and 15 ask for, each documented", "[unit][calibration]") {
   const EffectLibrary lib = load_effect_library();
+  CHECK(lib.effects().size() >= 13);
   for (const char* name : {"rolling_resistance", "hertz", "friction", "tangential_stiffness_ratio", "cohesion", "damping",
-                           "platen_friction", "polydispersity"}) {
+                           "platen_friction", "polydispersity", "capillary", "adhesion", "elastic_plastic",
+                           "lateral_friction", "contact_stiffness"}) {
     INFO(name);
     REQUIRE(lib.contains(name));
     const EffectDescription& e = lib.get(name);
@@ -66,6 +68,11 @@ TEST_CASE("the built-in effect library holds the effects issue 6 asks for, each 
     CHECK_FALSE(p.unit.empty());
     CHECK_FALSE(p.description.empty());
     CHECK(p.lower < p.upper);
+    CHECK((p.limit_min || p.limit_max));  // every built-in states where its parameter is physical
+    for (const auto& c : e.constants) {
+      CHECK_FALSE(c.unit.empty());
+      CHECK(c.description.size() > 40);
+    }
     (void)load_fragment(e);  // parses and agrees with the description
   }
   CHECK(builtin_effects_folder().filename() == "effects");
@@ -155,6 +162,99 @@ TEST_CASE("built-in effects translate their parameters into the engine's terms",
   CHECK(h.numerics.timestep_fraction < stock.numerics.timestep_fraction);
   // The mean contact (force p d^2) at the match pressure overlaps by delta_ref, a small fraction of R.
   CHECK(delta_ref / R < 0.01);
+}
+
+TEST_CASE("capillary bridges: washino/capillary/viscous with the liquid, dry walls and a rupture cut-off", "[unit][calibration]") {
+  LiggghtsSimulator sim = simulator();
+  const Experiment x = trimer_experiment(5e3);
+  const dem::TriaxialProtocol stock = sim.protocol_for(x, {});
+  const dem::TriaxialProtocol c = sim.protocol_for(
+      x, ModelSpec{}.with({"capillary", {{"surface_tension_N_per_m", 0.072}, {"contact_angle_deg", 20.0}}}));
+  CHECK(c.contact.cohesion_model == "washino/capillary/viscous");
+  CHECK(c.contact.normal_model == stock.contact.normal_model);  // the stock springs stay
+  // Packed dry (surface tension 0 in the deck's setup), wetted at the after_packing hook.
+  CHECK(c.contact.properties.at("surfaceTension").raw == "scalar 0");
+  REQUIRE(c.deck.fragments.size() == 1);
+  CHECK(c.deck.fragments[0].hook == "after_packing");
+  CHECK_THAT(c.deck.fragments[0].text, Catch::Contains("fix             prop_surfaceTension all property/global surfaceTension scalar 0.072"));
+  CHECK(c.contact.properties.at("surfaceLiquidContentInitial").raw == "scalar 0.01");
+  // Grain-wall mean contact angle (20 + 160) / 2 = 90 degrees: no bridge force at a wall contact.
+  CHECK(c.contact.properties.at("contactAngle").raw == "peratomtype 20 160 160");
+  CHECK(c.contact.properties.at("fluidViscosity").raw == "scalar 0");
+  // The bridge (5 % of two spheres' 1 % liquid) ruptures at (1 + theta/2) V^(1/3); the cut-off is 20 % beyond.
+  const double R = 0.0025, V = 0.05 * 2 * 0.01 * 4.0 / 3.0 * M_PI * R * R * R;
+  const double gap = (1 + 0.5 * 20 * M_PI / 180) * std::cbrt(V);
+  const std::string max = c.contact.properties.at("maxSeparationDistanceRatio").raw;
+  CHECK(std::stod(max.substr(7)) == Approx(1 + 1.2 * gap / (2 * R)));
+  CHECK(gap / R == Approx(0.186).margin(0.005));
+  // The LIGGGHTS pull at contact, 2 pi R* gamma cos(theta) with R* = R / 2: 0.53 mN here, 0.57 mN at theta 0.
+  CHECK(2 * M_PI * (R / 2) * 0.072 * std::cos(20 * M_PI / 180) == Approx(5.31e-4).epsilon(0.01));
+  // Off: dry, whatever the constants say.
+  CHECK(sim.protocol_for(x, ModelSpec{}.with({"capillary", {{"surface_tension_N_per_m", 0.0}, {"liquid_content", 0.05}}}))
+            .to_json() == stock.to_json());
+}
+
+TEST_CASE("adhesion and elastic_plastic: one LIGGGHTS model with the stock stiffness, friction and damping", "[unit][calibration]") {
+  LiggghtsSimulator sim = simulator();
+  const Experiment x = trimer_experiment();
+  const dem::TriaxialProtocol stock = sim.protocol_for(x, {});
+  const dem::TriaxialProtocol a = sim.protocol_for(x, ModelSpec{}.with({"adhesion", {{"pull_off_force_N", 0.05}}}));
+  const dem::TriaxialProtocol p = sim.protocol_for(x, ModelSpec{}.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}}));
+  for (const dem::TriaxialProtocol* q : {&a, &p}) {
+    CHECK(q->contact.normal_model == "edinburgh/stiffness");
+    CHECK(q->contact.tangential_model == "tan_luding");
+    const auto& props = q->contact.properties;
+    const double kn = stock.normal_stiffness_N_per_m(), kw = stock.walls.stiffness_factor;
+    CHECK(props.at("LoadingStiffness").grain == Approx(kn));
+    CHECK(props.at("LoadingStiffness").platen == Approx(kw * kn));
+    // tan_luding's k_t = coeffFrictionStiffness x k_n: the protocol's ratio.
+    CHECK(props.at("coeffFrictionStiffness").grain == Approx(stock.contact.tangential_stiffness_ratio));
+    // The restitution gives LIGGGHTS' gamma_n = sqrt(4 m* k / (1 + (pi / ln e)^2)) = the stock damping,
+    // with m* the per-atom masses LIGGGHTS holds for this clump (grain pairs m/2, walls m).
+    const double m = 3 * stock.sphere_mass_kg() / std::pow(stock.packing.initial_radius_fraction, 3);
+    auto gamma = [](double meff, double k, double e) { return std::sqrt(4 * meff * k / (1 + std::pow(M_PI / std::log(e), 2))); };
+    CHECK(gamma(0.5 * m, kn, props.at("coefficientRestitution").grain) == Approx(stock.damping_Ns_per_m()));
+    CHECK(gamma(m, kw * kn, props.at("coefficientRestitution").lateral_wall) ==
+          Approx(stock.walls.damping_factor * stock.damping_Ns_per_m()));
+    CHECK(props.at("coefficientRestitution").grain > 0.05);
+    CHECK(props.at("coefficientRestitution").grain < 1.0);
+  }
+  // Packed without adhesion; the grain-grain pull-off force comes at the after_packing hook.
+  CHECK(a.contact.properties.at("pullOffForce").grain == 0.0);
+  REQUIRE(a.deck.fragments.size() == 1);
+  CHECK(a.deck.fragments[0].hook == "after_packing");
+  CHECK_THAT(a.deck.fragments[0].text, Catch::Contains("property/global pullOffForce peratomtypepair 3 -0.05 0 0 0 0 0 0 0 0"));
+  CHECK(a.contact.properties.at("UnloadingStiffness").grain == 1.0);
+  CHECK(a.numerics.timestep_fraction == stock.numerics.timestep_fraction);
+  CHECK(p.contact.properties.at("UnloadingStiffness").grain == 4.0);
+  CHECK(p.contact.properties.at("pullOffForce").grain == 0.0);
+  CHECK(p.numerics.timestep_fraction == Approx(stock.numerics.timestep_fraction / 2));
+  // The two fragments share their base lines: apart from each one's own property (and the time
+  // step) the protocols agree, so a change to one fragment's copy fails here.
+  json ja = a.to_json(), jp = p.to_json();
+  for (json* j : {&ja, &jp}) {
+    (*j)["contact"]["properties"].erase("pullOffForce");
+    (*j)["contact"]["properties"].erase("UnloadingStiffness");
+    (*j)["numerics"].erase("timestep_fraction");
+    (*j)["deck"].erase("fragments");
+  }
+  CHECK(ja == jp);
+  // Together, in either order, each keeps the other's property.
+  for (bool adhesion_first : {true, false}) {
+    ModelSpec m;
+    if (adhesion_first) m = m.with({"adhesion", {{"pull_off_force_N", 0.05}}}).with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}});
+    else m = m.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}}).with({"adhesion", {{"pull_off_force_N", 0.05}}});
+    const dem::TriaxialProtocol both = sim.protocol_for(x, m);
+    REQUIRE(both.deck.fragments.size() == 1);
+    CHECK_THAT(both.deck.fragments[0].text, Catch::Contains("pullOffForce peratomtypepair 3 -0.05 "));
+    CHECK(both.contact.properties.at("UnloadingStiffness").grain == 4.0);
+    CHECK(both.numerics.timestep_fraction == Approx(stock.numerics.timestep_fraction / 2));
+  }
+  // Contact stiffness and membrane friction.
+  const dem::TriaxialProtocol k = sim.protocol_for(x, ModelSpec{}.with({"contact_stiffness", {{"yield_stress_Pa", 2.8e8}}}));
+  CHECK(k.normal_stiffness_N_per_m() == Approx(4 * stock.normal_stiffness_N_per_m()));
+  CHECK(k.timestep() == Approx(stock.timestep() / 2));
+  CHECK(sim.protocol_for(x, ModelSpec{}.with({"lateral_friction", {{"coefficient", 0.3}}})).walls.lateral_friction == 0.3);
 }
 
 TEST_CASE("a user effect folder adds effects without recompiling, hook text included", "[unit][calibration]") {
