@@ -143,6 +143,7 @@ std::vector<std::pair<double, double>> two_spheres(const ModelSpec& model, const
   std::istringstream packed(deck.stage("packed")->text);
   for (std::string line; std::getline(packed, line);)
     if (line.rfind("fix", 0) == 0 && line.find("property/global") != std::string::npos) text += line + "\n";
+  text += "run 1\n";  // a run with its setup: LIGGGHTS reads the redefined properties (the engine re-initialises after a stage too)
   for (std::size_t i = 1; i < gaps.size(); ++i) {
     std::snprintf(buf, sizeof buf, "displace_atoms top move 0 0 %.12g units box\nrun 1 pre no post no\nprint \"F %.12g ${f}\"\n",
                   gaps[i] - gaps[i - 1], gaps[i]);
@@ -184,8 +185,10 @@ TEST_CASE("the installed LIGGGHTS applies each contact law as the effects descri
     CHECK(f[1].second < 0.0);                         // within it: a bridge forms (washino: without contact)
     CHECK(f[1].second > -0.3 * f0);                   // weak at that gap
     CHECK(f[2].second == Approx(-f0).epsilon(0.2));   // near contact: about F0 (Rabinovich: 1.13 F0 at 10 um)
-    CHECK(f[3].second - kn * 1e-6 == Approx(-f0).epsilon(0.01));  // in contact: the spring minus F0
-    CHECK(f[4].second - kn * 2e-6 == Approx(-f0).epsilon(0.01));
+    // In contact: the spring minus F0 (1 + |delta| sqrt(pi R* / (2 V))), Rabinovich's overlap term.
+    const double V = 0.05 * 2 * 0.01 * 4.0 / 3.0 * M_PI * R * R * R, grow = std::sqrt(M_PI * (R / 2) / (2 * V));
+    CHECK(f[3].second - kn * 1e-6 == Approx(-f0 * (1 + 1e-6 * grow)).epsilon(1e-3));
+    CHECK(f[4].second - kn * 2e-6 == Approx(-f0 * (1 + 2e-6 * grow)).epsilon(1e-3));
     CHECK(f[6].second == 0.0);  // pulled apart past the rupture gap: broken
     WARN("capillary, water on 2.5 mm spheres: " << -(f[3].second - kn * 1e-6) * 1e3 << " mN at contact (2 pi R* gamma = "
                                                 << f0 * 1e3 << " mN), " << -f[2].second * 1e3 << " mN at a 10 um gap");
@@ -209,7 +212,7 @@ TEST_CASE("the installed LIGGGHTS applies each contact law as the effects descri
     CHECK(f[6].second == Approx(kn * 4.5e-6 - 4 * kn * 1e-6).epsilon(1e-6));
     CHECK(f[7].second == 0.0);  // below the plastic overlap 0.75 x 4.5 um: no force, still overlapping
   }
-  fs::remove_all(dir);
+  if (!std::getenv("GRANEVO_KEEP_TEST_FILES")) fs::remove_all(dir);
 }
 
 TEST_CASE("effects on the engine at 40 kPa: elastic-plastic contacts, contact stiffness, membrane friction", "[dem][calibration]") {
