@@ -56,7 +56,7 @@ TEST_CASE("the built-in effect library holds the effects issues 6 and 15 ask for
   CHECK(lib.effects().size() >= 13);
   for (const char* name : {"rolling_resistance", "hertz", "friction", "tangential_stiffness_ratio", "cohesion", "damping",
                            "platen_friction", "polydispersity", "capillary", "adhesion", "elastic_plastic",
-                           "lateral_friction", "contact_stiffness"}) {
+                           "kinetic_friction", "contact_stiffness"}) {
     INFO(name);
     REQUIRE(lib.contains(name));
     const EffectDescription& e = lib.get(name);
@@ -254,7 +254,27 @@ TEST_CASE("adhesion and elastic_plastic: one LIGGGHTS model with the stock stiff
   const dem::TriaxialProtocol k = sim.protocol_for(x, ModelSpec{}.with({"contact_stiffness", {{"yield_stress_Pa", 2.8e8}}}));
   CHECK(k.normal_stiffness_N_per_m() == Approx(4 * stock.normal_stiffness_N_per_m()));
   CHECK(k.timestep() == Approx(stock.timestep() / 2));
-  CHECK(sim.protocol_for(x, ModelSpec{}.with({"lateral_friction", {{"coefficient", 0.3}}})).walls.lateral_friction == 0.3);
+  // Kinetic friction: tan_luding's mu_d / mu_s, on the same base as adhesion and elastic_plastic.
+  const dem::TriaxialProtocol kf = sim.protocol_for(x, ModelSpec{}.with({"kinetic_friction", {{"ratio", 0.7}}}));
+  CHECK(kf.contact.tangential_model == "tan_luding");
+  CHECK(kf.contact.properties.at("FluidViscosity").grain == 0.7);
+  CHECK(kf.contact.properties.at("FluidViscosity").platen == 0.7);
+  CHECK(kf.contact.properties.at("UnloadingStiffness").grain == 1.0);
+  json jk = kf.to_json();
+  jk["contact"]["properties"].erase("FluidViscosity");
+  jk["contact"]["properties"].erase("UnloadingStiffness");
+  jk["contact"]["properties"].erase("pullOffForce");
+  jk["numerics"].erase("timestep_fraction");
+  jk["deck"].erase("fragments");
+  json ja2 = a.to_json();
+  for (const char* k : {"FluidViscosity", "UnloadingStiffness", "pullOffForce"}) ja2["contact"]["properties"].erase(k);
+  ja2["numerics"].erase("timestep_fraction");
+  ja2["deck"].erase("fragments");
+  CHECK(jk == ja2);
+  const dem::TriaxialProtocol all3 = sim.protocol_for(
+      x, ModelSpec{}.with({"kinetic_friction", {{"ratio", 0.7}}}).with({"elastic_plastic", {{"unloading_stiffness_ratio", 2.0}}}).with({"adhesion", {{"pull_off_force_N", 0.05}}}));
+  CHECK(all3.contact.properties.at("FluidViscosity").grain == 0.7);
+  CHECK(all3.contact.properties.at("UnloadingStiffness").grain == 2.0);
 }
 
 TEST_CASE("a user effect folder adds effects without recompiling, hook text included", "[unit][calibration]") {

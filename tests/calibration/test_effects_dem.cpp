@@ -215,7 +215,7 @@ TEST_CASE("the installed LIGGGHTS applies each contact law as the effects descri
   if (!std::getenv("GRANEVO_KEEP_TEST_FILES")) fs::remove_all(dir);
 }
 
-TEST_CASE("effects on the engine at 40 kPa: elastic-plastic contacts, contact stiffness, membrane friction", "[dem][calibration]") {
+TEST_CASE("effects on the engine at 40 kPa: elastic-plastic contacts; contact stiffness; kinetic friction", "[dem][calibration]") {
   // One experiment id: every effect sees the base model's packings (common random numbers).
   const fs::path dir = scratch("p040k");
   LiggghtsSimulator sim = simulator(dir);
@@ -223,11 +223,11 @@ TEST_CASE("effects on the engine at 40 kPa: elastic-plastic contacts, contact st
   const std::vector<std::uint64_t> seeds{1, 2};
   const Case ep = run_case(sim, x, {"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}}, seeds);
   const Case ks = run_case(sim, x, {"contact_stiffness", {{"yield_stress_Pa", 2.8e8}}}, seeds);
-  const Case lf = run_case(sim, x, {"lateral_friction", {{"coefficient", 0.4}}}, seeds);
-  for (const Case* c : {&ep, &ks, &lf}) REQUIRE(c->on.replicates == 2);
+  const Case kf = run_case(sim, x, {"kinetic_friction", {{"ratio", 0.5}}}, seeds);
+  for (const Case* c : {&ep, &ks, &kf}) REQUIRE(c->on.replicates == 2);
   CHECK(ep.change_modulus() != 0.0);
   CHECK(ks.change_modulus() > 0.3);
-  CHECK(lf.change_peak() > 0.0);
+  CHECK(kf.change_peak() < 0.0);
   fs::remove_all(dir);
 }
 
