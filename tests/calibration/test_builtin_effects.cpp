@@ -257,8 +257,10 @@ TEST_CASE("adhesion and elastic_plastic: one LIGGGHTS model with the stock stiff
   // Kinetic friction: tan_luding's mu_d / mu_s, on the same base as adhesion and elastic_plastic.
   const dem::TriaxialProtocol kf = sim.protocol_for(x, ModelSpec{}.with({"kinetic_friction", {{"ratio", 0.7}}}));
   CHECK(kf.contact.tangential_model == "tan_luding");
-  CHECK(kf.contact.properties.at("FluidViscosity").grain == 0.7);
-  CHECK(kf.contact.properties.at("FluidViscosity").platen == 0.7);
+  // Packed with one coefficient; mu_k / mu_s at the after_packing hook.
+  CHECK(kf.contact.properties.at("FluidViscosity").grain == 1.0);
+  REQUIRE(kf.deck.fragments.size() == 1);
+  CHECK_THAT(kf.deck.fragments[0].text, Catch::Contains("property/global FluidViscosity peratomtypepair 3 0.7 0.7 0.7"));
   CHECK(kf.contact.properties.at("UnloadingStiffness").grain == 1.0);
   json jk = kf.to_json();
   jk["contact"]["properties"].erase("FluidViscosity");
@@ -273,8 +275,8 @@ TEST_CASE("adhesion and elastic_plastic: one LIGGGHTS model with the stock stiff
   CHECK(jk == ja2);
   const dem::TriaxialProtocol all3 = sim.protocol_for(
       x, ModelSpec{}.with({"kinetic_friction", {{"ratio", 0.7}}}).with({"elastic_plastic", {{"unloading_stiffness_ratio", 2.0}}}).with({"adhesion", {{"pull_off_force_N", 0.05}}}));
-  CHECK(all3.contact.properties.at("FluidViscosity").grain == 0.7);
   CHECK(all3.contact.properties.at("UnloadingStiffness").grain == 2.0);
+  CHECK(all3.deck.fragments.size() == 2);  // kinetic friction's and adhesion's hooks
 }
 
 TEST_CASE("a user effect folder adds effects without recompiling, hook text included", "[unit][calibration]") {

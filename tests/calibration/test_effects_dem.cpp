@@ -13,6 +13,7 @@
 #include "granevo/calibration/comparison.hpp"
 #include "granevo/calibration/liggghts_simulator.hpp"
 #include "granevo/dem/deck.hpp"
+#include "granevo/dem/triaxial.hpp"
 #include "granevo/geometry/shapes.hpp"
 #include "granevo/io/files.hpp"
 
@@ -215,19 +216,55 @@ TEST_CASE("the installed LIGGGHTS applies each contact law as the effects descri
   if (!std::getenv("GRANEVO_KEEP_TEST_FILES")) fs::remove_all(dir);
 }
 
-TEST_CASE("effects on the engine at 40 kPa: elastic-plastic contacts; contact stiffness; kinetic friction", "[dem][calibration]") {
-  // One experiment id: every effect sees the base model's packings (common random numbers).
+TEST_CASE("effects on the engine at 40 kPa: softer contacts; kinetic friction", "[dem][calibration]") {
+  // One experiment id: every model sees the same packing seeds (common random numbers; exact
+  // for kinetic friction, which acts after the packing, statistical for contact stiffness).
   const fs::path dir = scratch("p040k");
   LiggghtsSimulator sim = simulator(dir);
   const Experiment x = trimers(40e3, "tri_p040k");
   const std::vector<std::uint64_t> seeds{1, 2};
-  const Case ep = run_case(sim, x, {"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}}, seeds);
-  const Case ks = run_case(sim, x, {"contact_stiffness", {{"yield_stress_Pa", 2.8e8}}}, seeds);
+  const Case ks = run_case(sim, x, {"contact_stiffness", {{"yield_stress_Pa", 1e7}}}, seeds);
   const Case kf = run_case(sim, x, {"kinetic_friction", {{"ratio", 0.5}}}, seeds);
-  for (const Case* c : {&ep, &ks, &kf}) REQUIRE(c->on.replicates == 2);
-  CHECK(ep.change_modulus() != 0.0);
-  CHECK(ks.change_modulus() > 0.3);
-  CHECK(kf.change_peak() < 0.0);
+  for (const Case* c : {&ks, &kf}) REQUIRE(c->on.replicates == 2);
+  // 7 times softer springs: a softer small-strain response and more compaction.
+  CHECK(ks.change_modulus() < -0.15);
+  CHECK(ks.change_volumetric() > 0.0005);
+  // Sliding contacts carry half the static friction: a lower peak and less dilation.
+  CHECK(kf.change_peak() < -0.05);
+  CHECK(kf.change_volumetric() > 0.0);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("effects on the engine: elastic-plastic contacts stiffen an unload-reload cycle", "[dem][calibration]") {
+  // The cycle (0.05 % strain amplitude at 0.3 %) unloads the contacts along k2 = 4 k1.
+  const fs::path dir = scratch("cycle");
+  LiggghtsSimulatorOptions o;
+  o.work_dir = dir;
+  const LiggghtsSimulator sim(load_effect_library(), o);
+  Experiment x = trimers(40e3, "tri_p040k");
+  x.curve.axial_strain = {0.0, 0.004};
+  x.curve.axial_stress_Pa = {40e3, 40e3};
+  ModelSpec cycle = fast_base();
+  cycle.protocol["loading"] = {{"unload_reload", {{"enabled", true}, {"at_strain", 0.003}, {"amplitude", 0.0005}}}};
+  const dem::Particle particle = LiggghtsSimulator::particle_for(x);
+  double base = 0, plastic = 0, core = 0;
+  for (std::uint64_t seed : {1, 2}) {
+    for (bool on : {false, true}) {
+      const ModelSpec m = on ? cycle.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}}) : cycle;
+      dem::RunOptions run;
+      run.run_dir = dir / ((on ? "ep_" : "base_") + std::to_string(seed));
+      run.isolated = true;
+      const dem::TriaxialResult r = dem::run_triaxial(particle, sim.protocol_for(x, m), seed, run);
+      INFO(r.message);
+      REQUIRE(r.ok());
+      REQUIRE(std::isfinite(r.moduli.unload_reload_Pa));
+      (on ? plastic : base) += r.moduli.unload_reload_Pa / 2;
+      core += r.core_seconds;
+    }
+  }
+  WARN("unload-reload modulus at 40 kPa: " << base / 1e6 << " MPa stock, " << plastic / 1e6 << " MPa with k2/k1 = 4 ("
+                                           << 100 * (plastic / base - 1) << " %), " << core << " core-s");
+  CHECK(plastic > 1.3 * base);
   fs::remove_all(dir);
 }
 
