@@ -56,7 +56,7 @@ TEST_CASE("the built-in effect library holds the effects issues 6 and 15 ask for
   CHECK(lib.effects().size() >= 13);
   for (const char* name : {"rolling_resistance", "hertz", "friction", "tangential_stiffness_ratio", "cohesion", "damping",
                            "platen_friction", "polydispersity", "capillary", "adhesion", "elastic_plastic",
-                           "kinetic_friction", "contact_stiffness"}) {
+                           "packing_friction", "contact_stiffness"}) {
     INFO(name);
     REQUIRE(lib.contains(name));
     const EffectDescription& e = lib.get(name);
@@ -254,8 +254,13 @@ TEST_CASE("adhesion and elastic_plastic: one LIGGGHTS model with the stock stiff
   const dem::TriaxialProtocol k = sim.protocol_for(x, ModelSpec{}.with({"contact_stiffness", {{"yield_stress_Pa", 2.8e8}}}));
   CHECK(k.normal_stiffness_N_per_m() == Approx(4 * stock.normal_stiffness_N_per_m()));
   CHECK(k.timestep() == Approx(stock.timestep() / 2));
-  // Kinetic friction: tan_luding's mu_d / mu_s, on the same base as adhesion and elastic_plastic.
-  const dem::TriaxialProtocol kf = sim.protocol_for(x, ModelSpec{}.with({"kinetic_friction", {{"ratio", 0.7}}}));
+  // Packing friction: the packing's friction only (the compression keeps contact.friction).
+  const dem::TriaxialProtocol pf = sim.protocol_for(x, ModelSpec{}.with({"packing_friction", {{"coefficient", 0.4}}}));
+  CHECK(pf.packing.friction == 0.4);
+  CHECK(pf.contact.friction == stock.contact.friction);
+  // Kinetic friction (an example user effect): tan_luding's mu_k / mu_s on the same base.
+  LiggghtsSimulator user = simulator({fs::path(GRANEVO_SOURCE_DIR) / "examples/effects/kinetic_friction"});
+  const dem::TriaxialProtocol kf = user.protocol_for(x, ModelSpec{}.with({"kinetic_friction", {{"ratio", 0.7}}}));
   CHECK(kf.contact.tangential_model == "tan_luding");
   // Packed with one coefficient; mu_k / mu_s at the after_packing hook.
   CHECK(kf.contact.properties.at("FluidViscosity").grain == 1.0);
@@ -273,7 +278,7 @@ TEST_CASE("adhesion and elastic_plastic: one LIGGGHTS model with the stock stiff
   ja2["numerics"].erase("timestep_fraction");
   ja2["deck"].erase("fragments");
   CHECK(jk == ja2);
-  const dem::TriaxialProtocol all3 = sim.protocol_for(
+  const dem::TriaxialProtocol all3 = user.protocol_for(
       x, ModelSpec{}.with({"kinetic_friction", {{"ratio", 0.7}}}).with({"elastic_plastic", {{"unloading_stiffness_ratio", 2.0}}}).with({"adhesion", {{"pull_off_force_N", 0.05}}}));
   CHECK(all3.contact.properties.at("UnloadingStiffness").grain == 2.0);
   CHECK(all3.deck.fragments.size() == 2);  // kinetic friction's and adhesion's hooks

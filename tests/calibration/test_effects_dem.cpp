@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <numeric>
+#include <optional>
 #include <sstream>
 
 #include "granevo/calibration/comparison.hpp"
@@ -25,10 +26,10 @@ namespace {
 
 constexpr double kStrain = 0.01;
 
-Experiment trimers(double pressure_Pa, const std::string& id) {
+Experiment trimers(double pressure_Pa, const std::string& id, double sphere_radius_m = 0.0025) {
   Experiment e;
   e.id = id;
-  e.shape = geometry::build_cluster(geometry::named_shape("tri"), 0.0025);
+  e.shape = geometry::build_cluster(geometry::named_shape("tri"), sphere_radius_m);
   e.confining_pressure_Pa = pressure_Pa;
   e.n_particles = 64;
   e.strain_rate_per_s = 2.0;
@@ -79,18 +80,24 @@ struct Case {
   double change_volumetric() const { return on.volumetric - base.volumetric; }  // compaction positive
 };
 
-Case run_case(LiggghtsSimulator& sim, const Experiment& x, const EffectSetting& effect, const std::vector<std::uint64_t>& seeds) {
+// `reference`: the model the effect is compared with, the stock one unless given. An effect that
+// acts only after the packing (adhesion, capillary) but changes LIGGGHTS'
+// contact model is compared with itself at a negligible value: the deck is then the same up to
+// the after_packing hook, so the packings are identical and the change is the effect's alone
+// (against the stock model they drift apart chaotically: different neighbour lists).
+Case run_case(LiggghtsSimulator& sim, const Experiment& x, const EffectSetting& effect, const std::vector<std::uint64_t>& seeds,
+              const std::optional<EffectSetting>& reference = std::nullopt) {
   Case c;
-  const Simulation base = sim.simulate(x, fast_base(), seeds);
+  const Simulation base = sim.simulate(x, reference ? fast_base().with(*reference) : fast_base(), seeds);
   const Simulation on = sim.simulate(x, fast_base().with(effect), seeds);
   for (const auto& f : on.failures) WARN(effect.effect << " seed " << f.seed << ": " << f.message);
   c.base = measure(base, x.confining_pressure_Pa);
   c.on = measure(on, x.confining_pressure_Pa);
   char line[400];
   std::snprintf(line, sizeof line,
-                "%s at %.0f kPa: modulus %.3g -> %.3g MPa (%+.0f %%), peak deviator %.3g -> %.3g kPa (%+.0f %%), "
+                "%s%s at %.0f kPa: modulus %.3g -> %.3g MPa (%+.0f %%), peak deviator %.3g -> %.3g kPa (%+.0f %%), "
                 "volumetric strain at %.1f %% %.3f -> %.3f %% (%+.3f), %.1f core-s for the effect's runs",
-                effect.effect.c_str(), x.confining_pressure_Pa / 1e3, c.base.modulus_Pa / 1e6, c.on.modulus_Pa / 1e6,
+                effect.effect.c_str(), reference ? " (against itself at a negligible value)" : "", x.confining_pressure_Pa / 1e3, c.base.modulus_Pa / 1e6, c.on.modulus_Pa / 1e6,
                 100 * c.change_modulus(), c.base.peak_Pa / 1e3, c.on.peak_Pa / 1e3, 100 * c.change_peak(), 100 * kStrain,
                 100 * c.base.volumetric, 100 * c.on.volumetric, 100 * c.change_volumetric(), c.on.core_seconds);
   WARN(line);
@@ -216,22 +223,22 @@ TEST_CASE("the installed LIGGGHTS applies each contact law as the effects descri
   if (!std::getenv("GRANEVO_KEEP_TEST_FILES")) fs::remove_all(dir);
 }
 
-TEST_CASE("effects on the engine at 40 kPa: softer contacts; kinetic friction", "[dem][calibration]") {
-  // One experiment id: every model sees the same packing seeds (common random numbers; exact
-  // for kinetic friction, which acts after the packing, statistical for contact stiffness).
+TEST_CASE("effects on the engine at 40 kPa: softer contacts; a looser packing", "[dem][calibration]") {
+  // One experiment id: every model sees the same packing seeds (the packings themselves differ:
+  // both effects act while the sample is packed).
   const fs::path dir = scratch("p040k");
   LiggghtsSimulator sim = simulator(dir);
   const Experiment x = trimers(40e3, "tri_p040k");
   const std::vector<std::uint64_t> seeds{1, 2};
   const Case ks = run_case(sim, x, {"contact_stiffness", {{"yield_stress_Pa", 1e7}}}, seeds);
-  const Case kf = run_case(sim, x, {"kinetic_friction", {{"ratio", 0.5}}}, seeds);
-  for (const Case* c : {&ks, &kf}) REQUIRE(c->on.replicates == 2);
+  const Case pf = run_case(sim, x, {"packing_friction", {{"coefficient", 0.5}}}, seeds);
+  for (const Case* c : {&ks, &pf}) REQUIRE(c->on.replicates == 2);
   // 7 times softer springs: a softer small-strain response and more compaction.
   CHECK(ks.change_modulus() < -0.15);
   CHECK(ks.change_volumetric() > 0.0005);
-  // Sliding contacts carry half the static friction: a lower peak and less dilation.
-  CHECK(kf.change_peak() < -0.05);
-  CHECK(kf.change_volumetric() > 0.0);
+  // Packed with friction 0.5 instead of 0.1: a looser sample, weaker, softer, compacting more.
+  CHECK(pf.change_peak() < -0.1);
+  CHECK(pf.change_volumetric() > 0.0005);
   fs::remove_all(dir);
 }
 
@@ -271,19 +278,26 @@ TEST_CASE("effects on the engine: elastic-plastic contacts stiffen an unload-rel
 TEST_CASE("effects on the engine: adhesion with a force scale at 20 kPa", "[dem][calibration]") {
   const fs::path dir = scratch("adhesion");
   LiggghtsSimulator sim = simulator(dir);
-  const Case c = run_case(sim, trimers(20e3, "tri_p020k"), {"adhesion", {{"pull_off_force_N", 0.2}}}, {1, 2});
+  const Case c = run_case(sim, trimers(20e3, "tri_p020k"), {"adhesion", {{"pull_off_force_N", 0.2}}}, {1, 2},
+                          EffectSetting{"adhesion", {{"pull_off_force_N", 0.001}}});
   REQUIRE(c.on.replicates == 2);
   CHECK(c.change_peak() > 0.1);
   fs::remove_all(dir);
 }
 
 TEST_CASE("effects on the engine: capillary bridges on clumps at low confinement", "[dem][calibration]") {
+  // Bridges matter where F0 = 2 pi R* gamma is not negligible against the contact forces (about
+  // p d^2): 0.8 mm spheres at 5 kPa with gamma = 0.5 N/m give F0 / (p d^2) = 0.1 (the stock
+  // 2.5 mm spheres: 0.03, and +3 % in docs/effects.md). 1.5 /s keeps the inertial number at 1.2e-3.
   const fs::path dir = scratch("capillary");
   LiggghtsSimulator sim = simulator(dir);
-  Experiment x = trimers(5e3, "tri_p005k");
-  x.strain_rate_per_s = 0.5;  // inertial number 1.2e-3 at 5 kPa
-  const Case c = run_case(sim, x, {"capillary", {{"surface_tension_N_per_m", 0.5}}}, {1, 2});
+  Experiment x = trimers(5e3, "tri_p005k", 0.0008);
+  x.strain_rate_per_s = 1.5;
+  const Case c = run_case(sim, x, {"capillary", {{"surface_tension_N_per_m", 0.5}}}, {1, 2},
+                          EffectSetting{"capillary", {{"surface_tension_N_per_m", 0.01}}});
   REQUIRE(c.on.replicates == 2);
-  CHECK(c.change_peak() > 0.05);
+  // A strength intercept: a stiffer and stronger sample (measured +7-8 % modulus, +6-8 % peak).
+  CHECK(c.change_modulus() > 0.03);
+  CHECK(c.change_peak() > 0.03);
   fs::remove_all(dir);
 }

@@ -11,10 +11,13 @@ Cases (triangle trimers, 2.5 mm spheres; each "lab" curve the mean of --lab-samp
 read every 0.05 % strain with 1 kPa (capillary: 0.1 kPa) stress noise and 2e-4 volumetric noise;
 the diagnosis gets only the dataset and the stock model, with --measured-sample-factor
 1 / lab-samples):
-  capillary        water bridges (surface tension 0.072 N/m, 1 % liquid, contact angle 0) at
-                   5, 10 and 20 kPa, compressed at 0.5 /s (inertial number 1.2e-3 at 5 kPa):
-                   capillary cohesion matters only where F0 = 2 pi R* gamma (0.57 mN) is not
-                   negligible against the contact forces, about p d^2 (0.125 N at 5 kPa).
+  capillary        bridges of a 0.5 N/m liquid (1 % liquid, contact angle 0) between 0.8 mm
+                   spheres at 5, 10 and 20 kPa, compressed at 1.5 /s (inertial number 1.2e-3 at
+                   5 kPa): capillary cohesion matters only where F0 = 2 pi R* gamma (1.26 mN here)
+                   is not negligible against the contact forces, about p d^2 (12.8 mN at 5 kPa:
+                   F0 / (p d^2) = 0.1, 0.05, 0.025). Water on the stock 2.5 mm spheres gives 0.005 at
+                   5 kPa: invisible (docs/effects.md); --hidden-value 0.072 and --sphere-radius 0.0025
+                   run that case.
   elastic_plastic  k2 / k1 = 4 (restitution 0.5) at 40, 100 and 200 kPa, 2 /s.
   pair             adhesion F0 = 0.1 N and elastic_plastic k2 / k1 = 3 together (an adhesive,
                    yielding polymer) at 20, 50 and 100 kPa, 2 /s.
@@ -37,8 +40,8 @@ BASE_PROTOCOL = {"packing": {"growth_steps": 1500}}
 
 CASES = {
     "capillary": {
-        "hidden": [{"name": "capillary", "parameters": {"surface_tension_N_per_m": 0.072}}],
-        "pressures": [5e3, 10e3, 20e3], "strain_rate": 0.5, "stress_noise": 100.0,
+        "hidden": [{"name": "capillary", "parameters": {"surface_tension_N_per_m": 0.5}}],
+        "pressures": [5e3, 10e3, 20e3], "strain_rate": 1.5, "stress_noise": 100.0, "sphere_radius_m": 0.0008,
     },
     "elastic_plastic": {
         "hidden": [{"name": "elastic_plastic", "parameters": {"unloading_stiffness_ratio": 4.0}}],
@@ -83,7 +86,7 @@ def machine_reference(work):
     if r.returncode != 0:
         return {"error": r.stderr[-500:]}
     j = json.loads(r.stdout)
-    res = j.get("replicates", [j])[0] if isinstance(j, dict) else j
+    res = (j.get("runs") or [j])[0]
     steps, spheres, core = res.get("steps"), res.get("spheres"), res.get("core_seconds")
     if not (steps and spheres and core):
         return {"error": "no steps/spheres/core_seconds in the triaxial result"}
@@ -95,25 +98,34 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", choices=sorted(CASES), required=True)
     ap.add_argument("--candidates", default=None, help="comma-separated effects (default: the whole library)")
+    ap.add_argument("--hidden-value", type=float, default=None,
+                    help="value of the first hidden effect's parameter (capillary: surface tension in N/m, default 0.072)")
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--validation-seeds", type=int, default=None)
     ap.add_argument("--budget", type=int, default=3)
     ap.add_argument("--particles", type=int, default=64)
+    ap.add_argument("--sphere-radius", type=float, default=None, help="sphere radius in m (default: the case's, 2.5 mm or 0.8 mm)")
     ap.add_argument("--lab-samples", type=int, default=4)
     ap.add_argument("--final-strain", type=float, default=0.01)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--reuse-data", action="store_true", help="keep a dataset already synthesized from the same spec")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    case = CASES[a.case]
-    out_json = a.out or os.path.join(ROOT, "scripts", "bench", "calibration", "results", f"hidden_new_effects_{a.case}.json")
-    work = os.path.join(ROOT, "build", "bench-cache", "hidden_new_effects", a.case)
+    case = json.loads(json.dumps(CASES[a.case]))
+    if a.hidden_value is not None:
+        first = case["hidden"][0]["parameters"]
+        first[next(iter(first))] = a.hidden_value
+    radius = a.sphere_radius or case.get("sphere_radius_m", 0.0025)
+    tag = a.case + ("" if a.hidden_value is None else "_%g" % a.hidden_value) + ("" if a.sphere_radius is None else "_R%g" % a.sphere_radius)
+    out_json = a.out or os.path.join(ROOT, "scripts", "bench", "calibration", "results", f"hidden_new_effects_{tag}.json")
+    work = os.path.join(ROOT, "build", "bench-cache", "hidden_new_effects", tag)
     os.makedirs(work, exist_ok=True)
     spec = {
         "name": f"hidden-{a.case.replace('_', '-')}",
         "description": f"Benchmark dataset of scripts/bench/calibration/hidden_new_effects.py --case {a.case}.",
         "model": {"protocol": BASE_PROTOCOL, "effects": case["hidden"]},
-        "experiments": [{"id": "tri_p%03dk" % (p / 1e3), "shape": "tri", "confining_pressure_Pa": p, "n_particles": a.particles,
+        "experiments": [{"id": "tri_p%03dk" % (p / 1e3), "shape": "tri", "sphere_radius_m": radius, "confining_pressure_Pa": p,
+                         "n_particles": a.particles,
                          "strain_rate_per_s": case["strain_rate"], "final_strain": a.final_strain} for p in case["pressures"]],
         "measurement": {"strain_step": 0.0005, "stress_noise_Pa": case["stress_noise"], "volumetric_noise": 0.0002,
                         "samples": a.lab_samples},
@@ -167,7 +179,7 @@ def main():
         "benchmark": f"hidden {' + '.join(truth)}: diagnose with {a.candidates or 'the whole effect library'}",
         "case": a.case,
         "hidden_effects": case["hidden"],
-        "design": {"shape": "tri", "particles": a.particles, "pressures_Pa": case["pressures"],
+        "design": {"shape": "tri", "sphere_radius_m": radius, "particles": a.particles, "pressures_Pa": case["pressures"],
                    "strain_rate_per_s": case["strain_rate"], "final_strain": a.final_strain, "lab_samples": a.lab_samples,
                    "stress_noise_Pa": case["stress_noise"], "volumetric_noise": 0.0002},
         "candidates": d.get("candidates"),
