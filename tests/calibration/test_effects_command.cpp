@@ -193,3 +193,25 @@ TEST_CASE("granevo effects lists the library with units, bounds, signatures, hoo
                         Catch::Contains("constant contact_angle_deg [deg]: 0 unless the model sets it") &&
                         Catch::Contains("LIGGGHTS models: cohesion washino/capillary/viscous"));
 }
+
+TEST_CASE("granevo effects --protocol-for prints the protocol a model runs, effects applied", "[unit][calibration]") {
+  const fs::path dir = scratch("protocol_for");
+  io::write_text(dir / "model.json",
+                 R"({"protocol": {"packing": {"growth_steps": 1500}}, "effects": [{"name": "elastic_plastic", "parameters": {"unloading_stiffness_ratio": 4}}]})");
+  auto r = testing::run_cli({"effects", "--protocol-for", (dir / "model.json").string(), "--confining-pressure", "40000",
+                             "--particles", "80", "--final-strain", "0.01"});
+  REQUIRE(r.exit_code == 0);
+  const json p = json::parse(r.out);
+  CHECK(p["contact"]["normal_model"] == "edinburgh/stiffness");
+  CHECK(p["contact"]["properties"]["UnloadingStiffness"] == 4.0);
+  CHECK(p["particles"]["count"] == 80);
+  CHECK(p["loading"]["confining_pressure_Pa"] == 40000.0);
+  CHECK(p["packing"]["growth_steps"] == 1500);
+  CHECK(p["numerics"]["timestep_fraction"].get<double>() == Approx(0.09));  // 0.18 / sqrt(4)
+  // A parameter outside its bounds is refused with the model's key path.
+  io::write_text(dir / "bad.json", R"({"effects": [{"name": "adhesion", "parameters": {"pull_off_force_N": 5}}]})");
+  r = testing::run_cli({"effects", "--protocol-for", (dir / "bad.json").string()});
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.err, Catch::Contains("effects[0].parameters.pull_off_force_N") && Catch::Contains("[0.001, 1] N"));
+  fs::remove_all(dir);
+}
