@@ -231,12 +231,12 @@ TEST_CASE("effects on the engine at 40 kPa: softer contacts; a looser packing", 
   const Experiment x = trimers(40e3, "tri_p040k");
   const std::vector<std::uint64_t> seeds{1, 2};
   const Case ks = run_case(sim, x, {"contact_stiffness", {{"yield_stress_Pa", 1e7}}}, seeds);
-  const Case pf = run_case(sim, x, {"packing_friction", {{"coefficient", 0.5}}}, seeds);
+  const Case pf = run_case(sim, x, {"packing_friction", {{"coefficient", 0.3}}}, seeds);
   for (const Case* c : {&ks, &pf}) REQUIRE(c->on.replicates == 2);
   // 7 times softer springs: a softer small-strain response and more compaction.
   CHECK(ks.change_modulus() < -0.15);
   CHECK(ks.change_volumetric() > 0.0005);
-  // Packed with friction 0.5 instead of 0.1: a looser sample, weaker, softer, compacting more.
+  // Packed with friction 0.3 instead of 0.1: a looser sample, weaker, softer, compacting more.
   CHECK(pf.change_peak() < -0.1);
   CHECK(pf.change_volumetric() > 0.0005);
   fs::remove_all(dir);
