@@ -40,9 +40,13 @@ LiggghtsSimulator simulator(const std::vector<fs::path>& user = {}) {
   return LiggghtsSimulator(load_effect_library(user), o);
 }
 
-// A value a third of the way between the bounds (in the search's own scale).
+// A value a third of the way between the bounds (in the search's own scale), or two thirds
+// where a third is the off value (packing_friction: 0.1 of 0-0.3).
 double third(const EffectParameter& p) {
-  return p.scale == ParameterScale::Log ? p.lower * std::pow(p.upper / p.lower, 1.0 / 3.0) : p.lower + (p.upper - p.lower) / 3.0;
+  auto at = [&](double f) {
+    return p.scale == ParameterScale::Log ? p.lower * std::pow(p.upper / p.lower, f) : p.lower + (p.upper - p.lower) * f;
+  };
+  return std::abs(at(1.0 / 3.0) - p.default_value) < 1e-9 * (p.upper - p.lower) ? at(2.0 / 3.0) : at(1.0 / 3.0);
 }
 
 }  // namespace
@@ -255,8 +259,8 @@ TEST_CASE("adhesion and elastic_plastic: one LIGGGHTS model with the stock stiff
   CHECK(k.normal_stiffness_N_per_m() == Approx(4 * stock.normal_stiffness_N_per_m()));
   CHECK(k.timestep() == Approx(stock.timestep() / 2));
   // Packing friction: the packing's friction only (the compression keeps contact.friction).
-  const dem::TriaxialProtocol pf = sim.protocol_for(x, ModelSpec{}.with({"packing_friction", {{"coefficient", 0.4}}}));
-  CHECK(pf.packing.friction == 0.4);
+  const dem::TriaxialProtocol pf = sim.protocol_for(x, ModelSpec{}.with({"packing_friction", {{"coefficient", 0.25}}}));
+  CHECK(pf.packing.friction == 0.25);
   CHECK(pf.contact.friction == stock.contact.friction);
   // Kinetic friction (an example user effect): tan_luding's mu_k / mu_s on the same base.
   LiggghtsSimulator user = simulator({fs::path(GRANEVO_SOURCE_DIR) / "examples/effects/kinetic_friction"});
