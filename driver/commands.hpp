@@ -34,5 +34,6 @@ void add_diagnose_command(CLI::App& app);
 void add_calibrate_command(CLI::App& app);
 void add_synthesize_command(CLI::App& app);
 void add_machine_bench_command(CLI::App& app);  // `bench machine` (after add_bench_command)
+void add_effects_command(CLI::App& app);     // the effect library, checked
 
 }  // namespace granevo::driver

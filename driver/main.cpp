@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   granevo::driver::add_calibrate_command(app);
   granevo::driver::add_synthesize_command(app);
   granevo::driver::add_machine_bench_command(app);
+  granevo::driver::add_effects_command(app);
 #endif
   // `granevo resume DIR` of a compare / diagnose / calibrate folder re-runs its saved command
   // (finished runs come from DIR/runs.jsonl); a campaign folder goes to the campaign resume.
