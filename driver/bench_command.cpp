@@ -17,12 +17,14 @@
 #include "granevo/geometry/cluster.hpp"
 #include "granevo/geometry/descriptors.hpp"
 #include "granevo/geometry/objectives.hpp"
+#include "granevo/geometry/relax.hpp"
 #include "granevo/io/cluster_io.hpp"
 #include "granevo/io/files.hpp"
 #include "granevo/opt/cmaes.hpp"
 #include "granevo/opt/optimizer.hpp"
 #include "granevo/opt/rng.hpp"
 #include "granevo/opt/test_functions.hpp"
+#include "granevo/splitmix.hpp"
 
 namespace granevo::driver {
 namespace {
@@ -200,33 +202,125 @@ struct ClusterRun {
   long evaluations_to_loose = -1;   // first generation end with error <= 1e-2
   long evaluations_to_target = -1;  // generation end at which the target was reached
   std::vector<double> best_error;   // after each call (only when asked for)
+  // The search's result with the polish included (equal to the optimiser's without it).
+  double best_f = std::numeric_limits<double>::infinity();
+  Eigen::VectorXd best_x;
+  long evaluations = 0;             // optimiser evaluations + polish evaluations
+  long polish_evaluations = 0;
+  int polishes = 0;
+  int polish_improvements = 0;      // polishes that gave a new best
+  bool found_by_polish = false;     // the final best came from a polish
+  bool target_reached = false;
 };
 
 double cluster_value(const ClusterSetup& c, const Eigen::VectorXd& x) {
   return geometry::blueprint_objective(c.objective, geometry::Blueprint::from_angles({x.data(), x.data() + x.size()}));
 }
 
+/// The local polish of a run's best blueprint (docs/optimizer.md, "SI Fig S4"): the cluster it
+/// builds is relaxed in Cartesian space (spheres roll over each other into contact:
+/// geometry::relax_compact), deconstructed back into a blueprint, and that blueprint is
+/// evaluated like any candidate. Every objective evaluation the relaxation needs is counted
+/// (gradients as 1 + 3n).
+struct PolishOutcome {
+  Eigen::VectorXd x;
+  double f = std::numeric_limits<double>::infinity();
+  long evaluations = 0;
+};
+
+PolishOutcome polish_blueprint(const ClusterSetup& c, const Eigen::VectorXd& x, std::uint64_t seed, double target) {
+  PolishOutcome out;
+  const auto cluster = geometry::build_cluster(geometry::Blueprint::from_angles({x.data(), x.data() + x.size()}), 0.5);
+  geometry::PolishOptions po;
+  po.seed = seed;
+  po.target = target;
+  const geometry::RelaxResult polished = geometry::polish_compact(cluster, c.objective, po);
+  out.evaluations = polished.evaluations + 1;
+  try {
+    const geometry::Deconstruction d = geometry::deconstruct(polished.cluster);
+    const auto& angles = d.blueprint.angles();
+    out.x = Eigen::Map<const Eigen::VectorXd>(angles.data(), static_cast<Eigen::Index>(angles.size()));
+    out.f = cluster_value(c, out.x);
+  } catch (const InputError&) {
+    // a polished cluster that fell apart or has no blueprint (never seen): no value
+  }
+  return out;
+}
+
 ClusterRun run_cluster(const ClusterSetup& c, const opt::Options& options, std::uint64_t seed, bool trace,
-                       const Eigen::VectorXd& start = {}) {
+                       const Eigen::VectorXd& start = {}, bool polish = false) {
   ClusterRun run;
   const auto optimizer =
       opt::make_optimizer(options, start.size() > 0 ? start : random_blueprint_start(c.n_spheres, seed));
+  const auto* cmaes = dynamic_cast<const opt::CmaEs*>(optimizer.get());
+  polish = polish && cmaes != nullptr;
+  const double target = options.stop.target.value_or(-std::numeric_limits<double>::infinity());
+  const long budget = options.stop.max_evaluations;
   double best = std::numeric_limits<double>::infinity();
   std::vector<double> values;
+  // The best point of the current CMA-ES run, polished when the run ends.
+  Eigen::VectorXd run_best_x;
+  double run_best_f = std::numeric_limits<double>::infinity();
+  int current_run = 0;
+  bool first_generation_of_run = true;
+  auto consider = [&](const Eigen::VectorXd& x, double f, bool from_polish) {
+    if (f < run.best_f) {
+      run.best_f = f;
+      run.best_x = x;
+      run.found_by_polish = from_polish;
+    }
+  };
+  auto do_polish = [&] {
+    if (!polish || run_best_x.size() == 0) return;
+    const PolishOutcome p = polish_blueprint(c, run_best_x, splitmix64(seed * 7919ULL + static_cast<std::uint64_t>(run.polishes)),
+                                             target);
+    ++run.polishes;
+    run.polish_evaluations += p.evaluations;
+    if (p.f < run.best_f) ++run.polish_improvements;
+    consider(p.x, p.f, true);
+    best = std::min(best, p.f);
+    run_best_x.resize(0);
+    run_best_f = std::numeric_limits<double>::infinity();
+  };
+  auto total = [&] { return optimizer->evaluations() + run.polish_evaluations; };
   while (!optimizer->done()) {
     const auto xs = optimizer->ask();
     values.resize(xs.size());
     for (std::size_t i = 0; i < xs.size(); ++i) {
       values[i] = cluster_value(c, xs[i]);
       best = std::min(best, values[i]);
+      consider(xs[i], values[i], false);
+      if (values[i] < run_best_f) {
+        run_best_f = values[i];
+        run_best_x = xs[i];
+      }
       if (trace) run.best_error.push_back(error_against(best, c.reference.value));
     }
     optimizer->tell(xs, values);
-    if (run.evaluations_to_loose < 0 && error_against(optimizer->best_f(), c.reference.value) <= 1e-2)
-      run.evaluations_to_loose = optimizer->evaluations();
+    // The relaxation starts from points CMA-ES sampled: each run's best of its first
+    // generation (a fresh region: restarts begin anywhere in the box) and each run's best when
+    // it ends (the bottom of the basin it found).
+    if (polish && first_generation_of_run && run.best_f > target) {
+      first_generation_of_run = false;
+      do_polish();
+    }
+    if (polish && (cmaes->run() != current_run || optimizer->done()) && run.best_f > target) {
+      current_run = cmaes->run();
+      do_polish();
+      first_generation_of_run = true;
+    }
+    if (run.evaluations_to_loose < 0 && error_against(run.best_f, c.reference.value) <= 1e-2)
+      run.evaluations_to_loose = total();
+    if (run.best_f <= target) {
+      run.target_reached = true;
+      break;
+    }
+    if (budget > 0 && total() >= budget) break;
   }
   run.summary = optimizer->summary();
-  if (run.summary.termination == opt::Termination::TargetReached) run.evaluations_to_target = run.summary.evaluations;
+  run.evaluations = total();
+  if (run.summary.termination == opt::Termination::TargetReached) run.target_reached = true;
+  if (run.target_reached) run.evaluations_to_target = run.evaluations;
   return run;
 }
 
@@ -276,6 +370,7 @@ struct ClustersArgs {
   double target_error = 1e-10;
   double lambda_factor = 2.0;
   std::string start_angles;
+  std::string polish = "relax";
   bool json = false;
 };
 
@@ -296,31 +391,42 @@ void run_clusters(const ClustersArgs& a) {
                        std::to_string(v.size()));
     start = Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
   }
+  if (a.polish != "none" && a.polish != "relax")
+    throw InputError("--polish", "must be relax or none", "'" + a.polish + "'");
+  const bool polish = a.polish == "relax";
   std::vector<long> to_target, to_loose;
   double best_value = std::numeric_limits<double>::infinity();
   Eigen::VectorXd best_angles;
   json runs = json::array();
-  int successes = 0;
+  int successes = 0, by_polish = 0;
+  long polish_evaluations = 0, all_evaluations = 0;
   for (int s = 1; s <= a.seeds; ++s) {
     o.seed = static_cast<std::uint64_t>(s);
-    const ClusterRun r = run_cluster(c, o, o.seed, false, start);
-    const double err = error_against(r.summary.best_f, c.reference.value);
+    const ClusterRun r = run_cluster(c, o, o.seed, false, start, polish);
+    const double err = error_against(r.best_f, c.reference.value);
     const bool success = err <= a.target_error;
     successes += success ? 1 : 0;
-    to_target.push_back(success ? r.summary.evaluations : -1);
+    by_polish += success && r.found_by_polish ? 1 : 0;
+    to_target.push_back(success ? r.evaluations : -1);
     to_loose.push_back(r.evaluations_to_loose);
-    if (r.summary.best_f < best_value) {
-      best_value = r.summary.best_f;
-      best_angles = r.summary.best_x;
+    polish_evaluations += r.polish_evaluations;
+    all_evaluations += r.evaluations;
+    if (r.best_f < best_value) {
+      best_value = r.best_f;
+      best_angles = r.best_x;
     }
     runs.push_back({{"seed", s},
                     {"success", success},
-                    {"best_f", r.summary.best_f},
+                    {"best_f", r.best_f},
                     {"error", err},
-                    {"evaluations", r.summary.evaluations},
+                    {"evaluations", r.evaluations},
                     {"evaluations_to_1e-2", long_or_null(r.evaluations_to_loose)},
-                    {"evaluations_to_target", long_or_null(success ? r.summary.evaluations : -1)},
+                    {"evaluations_to_target", long_or_null(success ? r.evaluations : -1)},
                     {"restarts", r.summary.restarts},
+                    {"polishes", r.polishes},
+                    {"polish_evaluations", r.polish_evaluations},
+                    {"polish_improvements", r.polish_improvements},
+                    {"found_by_polish", r.found_by_polish},
                     {"termination", opt::to_string(r.summary.termination)}});
   }
   std::ostringstream best_text;
@@ -338,12 +444,16 @@ void run_clusters(const ClustersArgs& a) {
                     {"lambda", a.lambda > 0 ? a.lambda : opt::default_lambda(2 * (a.n - 1))},
                     {"start", a.start_angles.empty() ? "every angle uniform: theta in [0, pi], phi in [-pi, pi] (restarts too)"
                                                      : "--start-angles (restarts uniform)"},
+                    {"polish", a.polish},
                     {"target_error", a.target_error},
                     {"reference", c.reference.value},
                     {"reference_source", c.reference.source},
                     {"success_probability", static_cast<double>(successes) / a.seeds},
                     {"median_evaluations", median_or_null(to_target)},
                     {"median_evaluations_to_1e-2", median_or_null(to_loose)},
+                    {"successes_found_by_polish", by_polish},
+                    {"polish_share_of_evaluations",
+                     all_evaluations > 0 ? static_cast<double>(polish_evaluations) / static_cast<double>(all_evaluations) : 0.0},
                     {"best_value", best_value},
                     {"best_value_text", best_text.str()},
                     {"best_error", error_against(best_value, c.reference.value)},
@@ -643,6 +753,9 @@ void add_bench_command(CLI::App& app) {
                  "Success: relative error <= this (default 1e-10); 0 runs the whole budget (reference refinement)");
   cl->add_option("--start-angles", ca->start_angles,
                  "Start every seed from this blueprint (theta1,phi1,...) instead of a random one (polishing)");
+  cl->add_option("--polish", ca->polish,
+                 "relax (default): relax each CMA-ES run's best cluster in Cartesian space into contact and "
+                 "deconstruct it back into a blueprint (its evaluations count); none: CMA-ES alone");
   cl->add_flag("--json", ca->json, "Print JSON: success_probability, median_evaluations, best_value, runs");
   cl->callback([ca] { run_clusters(*ca); });
 

@@ -10,6 +10,7 @@
 #include <limits>
 #include <map>
 #include <optional>
+#include <set>
 #include <sstream>
 
 #include "granevo/campaign/ledger.hpp"
@@ -17,9 +18,11 @@
 #include "granevo/geometry/cluster.hpp"
 #include "granevo/geometry/descriptors.hpp"
 #include "granevo/geometry/objectives.hpp"
+#include "granevo/geometry/relax.hpp"
 #include "granevo/io/cluster_io.hpp"
 #include "granevo/io/files.hpp"
 #include "granevo/opt/optimizer.hpp"
+#include "granevo/opt/selection.hpp"
 #include "granevo/splitmix.hpp"
 
 namespace granevo::campaign {
@@ -49,17 +52,101 @@ std::uint64_t replicate_seed(const CampaignConfig& c, long generation, int candi
   return 10007 + h % 2000000000ULL;
 }
 
+/// Seeds of the final stage: fresh packings, never used by the search (their own stream).
+std::uint64_t final_seed(const CampaignConfig& c, int replicate) {
+  const std::uint64_t h = splitmix64(splitmix64(c.seed * 1000003ULL + 0xF1A1ULL) ^ static_cast<std::uint64_t>(replicate));
+  return 10007 + h % 2000000000ULL;
+}
+
+std::string final_id(int finalist, int replicate) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "final-c%02d-r%d", finalist, replicate);
+  return buffer;
+}
+
+std::string generation_id(long generation) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "g%04ld-centre", generation);
+  return buffer;
+}
+
 double sphere_radius_for(const CampaignConfig& c) {
-  if (!c.objective().dem) return 0.5;
+  if (!c.dem()) return 0.5;
   return c.triaxial.contains("particles") && c.triaxial["particles"].contains("sphere_radius_m")
              ? c.triaxial["particles"]["sphere_radius_m"].get<double>()
              : 2.5e-3;
 }
 
-/// Aggregates a candidate's replicates into its ledger record.
-json finalize_candidate(const CampaignConfig& config, const Objective& objective, long generation, int candidate,
-                        const Eigen::VectorXd& x, const std::vector<json>& replicates, long sequence) {
-  std::vector<double> values;
+/// The blueprint actually evaluated for a candidate: the candidate itself, or with
+/// geometry.snap_gap its snapped blueprint (which rebuilds the snapped cluster).
+std::vector<double> evaluated_angles(const CampaignConfig& c, const std::vector<double>& x) {
+  if (c.geometry.snap_gap <= 0.0) return x;
+  const auto snapped = geometry::snap_blueprint(geometry::Blueprint::from_angles(x), 0.5, c.geometry.snap_gap);
+  return snapped.blueprint.angles();
+}
+
+/// Every DEM quantity the triaxial test reports in a replicate's details.
+const std::vector<std::string>& dem_quantities() {
+  static const std::vector<std::string> q = {"youngs_modulus_Pa", "peak_deviator_Pa", "packing_fraction",
+                                             "volumetric_strain_at_peak"};
+  return q;
+}
+
+/// An objective's quantity in one finished replicate (nullopt if it did not give one). Shape
+/// quantities are the same for every replicate and come from `shape_value`.
+std::optional<double> replicate_quantity(const Objective& o, const json& rep, double shape_value) {
+  if (rep["status"] != "ok") return std::nullopt;
+  if (o.from_shape()) return shape_value;  // the geometric fitness computes the same number from the same blueprint
+  if (o.surrogate || o.quantity == "youngs_modulus_Pa") return rep["value"].get<double>();
+  const json& d = rep.value("details", json::object());
+  if (d.contains(o.quantity) && d[o.quantity].is_number() && std::isfinite(d[o.quantity].get<double>()))
+    return d[o.quantity].get<double>();
+  return std::nullopt;
+}
+
+/// A replicate's value as the optimiser minimises it, before the periodic bound: the signed
+/// quantity, or in two-objective mode the weighted sum of the scaled signed quantities.
+std::optional<double> replicate_fitness(const CampaignConfig& config, const std::vector<Objective>& objectives,
+                                        const json& rep, const std::vector<double>& shape_values) {
+  std::vector<double> q;
+  for (std::size_t k = 0; k < objectives.size(); ++k) {
+    const auto v = replicate_quantity(objectives[k], rep, shape_values[k]);
+    if (!v) return std::nullopt;
+    q.push_back(objectives[k].maximise ? -*v : *v);
+  }
+  if (q.size() == 1) return q[0];
+  const auto scales = config.pareto_scales();
+  const double w = config.pareto.weight;
+  return w * q[0] / scales[0] + (1.0 - w) * q[1] / scales[1];
+}
+
+/// The shape quantities of the objectives (NaN for measured ones), on unit-diameter spheres.
+std::vector<double> shape_values(const std::vector<Objective>& objectives, const geometry::Cluster& unit_cluster) {
+  std::vector<double> out;
+  for (const auto& o : objectives) {
+    if (!o.from_shape()) {
+      out.push_back(NAN);
+      continue;
+    }
+    const double raw = geometry::geometric_objective(o.geometric, unit_cluster);
+    out.push_back(o.geometric == geometry::GeometricObjective::MaxSumDist ? -raw : raw);
+  }
+  return out;
+}
+
+json mean_and_stderr(const std::vector<double>& v) {
+  if (v.empty()) return {{"mean", nullptr}, {"stderr", nullptr}, {"n", 0}};
+  const opt::ReplicateStats s = opt::replicate_stats(v);
+  return {{"mean", s.mean},
+          {"stderr", s.n > 1 ? json(s.sd / std::sqrt(static_cast<double>(s.n))) : json(nullptr)},
+          {"n", s.n}};
+}
+
+/// Aggregates a candidate's replicates into its ledger record. `x` is the candidate as the
+/// optimiser asked for it, `evaluated` the blueprint that was run (snapped or the same).
+json finalize_candidate(const CampaignConfig& config, long generation, int candidate, const Eigen::VectorXd& x,
+                        const std::vector<double>& evaluated, const std::vector<json>& replicates, long sequence) {
+  const std::vector<Objective> objectives = config.objectives();
   std::vector<std::string> messages, run_dirs, ids;
   double wall = 0, core = 0;
   for (const auto& r : replicates) {
@@ -67,8 +154,7 @@ json finalize_candidate(const CampaignConfig& config, const Objective& objective
     wall += r.value("wall_seconds", 0.0);
     core += r.value("core_seconds", 0.0);
     if (!r.value("run_dir", std::string()).empty()) run_dirs.push_back(r["run_dir"]);
-    if (r["status"] == "ok") values.push_back(r["value"].get<double>());
-    else messages.push_back(r["id"].get<std::string>() + ": " + r.value("message", std::string("failed")));
+    if (r["status"] != "ok") messages.push_back(r["id"].get<std::string>() + ": " + r.value("message", std::string("failed")));
   }
   const std::vector<double> angles(x.data(), x.data() + x.size());
   json record = {{"id", candidate_id(generation, candidate)},
@@ -81,34 +167,65 @@ json finalize_candidate(const CampaignConfig& config, const Objective& objective
                  {"wall_seconds", wall},
                  {"core_seconds", core},
                  {"run_dirs", run_dirs}};
-  const auto bp = geometry::Blueprint::from_angles(angles);
+  const auto bp = geometry::Blueprint::from_angles(evaluated);
   const auto cluster = geometry::build_cluster(bp, sphere_radius_for(config));
-  record["blueprint"] = {{"n_spheres", bp.n_spheres()}, {"angles", angles}};
+  const auto unit_cluster = geometry::build_cluster(bp, 0.5);
+  record["blueprint"] = {{"n_spheres", bp.n_spheres()}, {"angles", evaluated}};
+  if (evaluated != angles) {
+    record["snapped"] = true;
+    record["contacts_before_snap"] =
+        geometry::contact_pairs(geometry::build_cluster(geometry::Blueprint::from_angles(angles), 0.5)).size();
+  }
   record["centers"] = io::cluster_to_json(cluster)["centers"];
   record["sphere_radius"] = cluster.sphere_radius;
-  record["descriptors"] = io::descriptors_to_json(geometry::describe(geometry::build_cluster(bp, 0.5)));
+  record["descriptors"] = io::descriptors_to_json(geometry::describe(unit_cluster));
   record["periodic_bound_factor"] = geometry::periodic_bound_factor(angles);
-  if (values.empty()) {
+  const std::vector<double> shape = shape_values(objectives, unit_cluster);
+
+  // Every quantity the runs measured, whatever the objective (more objectives from one run).
+  json quantities = json::object();
+  if (config.dem())
+    for (const auto& name : dem_quantities()) {
+      std::vector<double> v;
+      for (const auto& r : replicates) {
+        if (r["status"] != "ok") continue;
+        if (name == "youngs_modulus_Pa") v.push_back(r["value"].get<double>());
+        else if (r.contains("details") && r["details"].contains(name) && r["details"][name].is_number())
+          v.push_back(r["details"][name].get<double>());
+      }
+      if (!v.empty()) quantities[name] = mean_and_stderr(v);
+    }
+  std::vector<std::vector<double>> per_objective(objectives.size());
+  std::vector<double> fitness_values;
+  for (const auto& r : replicates) {
+    const auto f = replicate_fitness(config, objectives, r, shape);
+    if (!f) continue;  // failed, or missing one of the quantities
+    fitness_values.push_back(*f);
+    for (std::size_t k = 0; k < objectives.size(); ++k)
+      per_objective[k].push_back(*replicate_quantity(objectives[k], r, shape[k]));
+  }
+  record["quantities"] = quantities;
+  if (fitness_values.empty()) {
     record["status"] = "failed";
-    record["message"] = messages.empty() ? std::string("no replicate finished") : messages.front();
+    record["message"] = messages.empty() ? std::string("no replicate gave the objective's quantity") : messages.front();
     record["quantity"] = nullptr;
     record["quantity_stderr"] = nullptr;
+    if (objectives.size() > 1) record["quantity2"] = nullptr;
     record["fitness"] = config.fitness.failure_penalty ? json(*config.fitness.failure_penalty) : json(nullptr);
     return record;
   }
-  double mean = 0;
-  for (double v : values) mean += v;
-  mean /= static_cast<double>(values.size());
-  double var = 0;
-  for (double v : values) var += (v - mean) * (v - mean);
-  const double sd = values.size() > 1 ? std::sqrt(var / static_cast<double>(values.size() - 1)) : 0.0;
   record["status"] = "ok";
   record["message"] = messages.empty() ? "" : std::to_string(messages.size()) + " replicate(s) failed: " + messages.front();
-  record["quantity"] = mean;
-  record["quantity_stderr"] = values.size() > 1 ? json(sd / std::sqrt(static_cast<double>(values.size()))) : json(nullptr);
-  record["quantity_replicates"] = values;
-  const double signed_value = objective.maximise ? -mean : mean;
-  record["fitness"] = geometry::apply_periodic_bound(signed_value, record["periodic_bound_factor"].get<double>());
+  for (std::size_t k = 0; k < objectives.size(); ++k) {
+    const json m = mean_and_stderr(per_objective[k]);
+    const std::string key = k == 0 ? "quantity" : "quantity2";
+    record[key] = m["mean"];
+    record[key + "_stderr"] = m["stderr"];
+    record[key + "_replicates"] = per_objective[k];
+  }
+  record["fitness_replicates"] = fitness_values;
+  const double mean = opt::replicate_stats(fitness_values).mean;
+  record["fitness"] = geometry::apply_periodic_bound(mean, record["periodic_bound_factor"].get<double>());
   return record;
 }
 
@@ -162,6 +279,12 @@ void append_log(const fs::path& dir, const std::string& line) {
   log << line << '\n';
 }
 
+std::string fmt_probability(double p) {
+  std::ostringstream out;
+  out << std::setprecision(3) << p;
+  return out.str();
+}
+
 std::string format_duration(double seconds) {
   if (seconds < 0) return "?";
   std::ostringstream out;
@@ -180,20 +303,36 @@ void write_best(const fs::path& dir, const CampaignConfig& config, const json& b
             {"quantity", best["quantity"]},
             {"quantity_stderr", best["quantity_stderr"]},
             {"angles", best["blueprint"]["angles"]},
+            {"candidate_angles", best["candidate"]},
             {"n_spheres", best["blueprint"]["n_spheres"]},
             {"centers", best["centers"]},
             {"sphere_radius", best["sphere_radius"]},
             {"descriptors", best["descriptors"]},
+            {"quantities", best.value("quantities", json::object())},
             {"generation", best["generation"]},
             {"evaluation", best["evaluation"]}};
+  if (const auto second = config.second_objective()) {
+    j["second_objective"] = second->name;
+    j["quantity2_name"] = second->quantity;
+    j["quantity2"] = best["quantity2"];
+    j["quantity2_stderr"] = best["quantity2_stderr"];
+  }
   const auto s = optimizer.summary();
   const std::vector<double> mean(s.mean.data(), s.mean.data() + s.mean.size());
+  const std::vector<double> mean_evaluated = evaluated_angles(config, mean);
   j["optimizer_mean_angles"] = mean;
-  j["optimizer_mean_descriptors"] =
-      io::descriptors_to_json(geometry::describe(geometry::build_cluster(geometry::Blueprint::from_angles(mean), 0.5)));
-  j["note"] = objective.dem ? "With a noisy fitness the best single evaluation is optimistically biased; "
-                              "optimizer_mean_angles is the search distribution's centre."
-                            : "";
+  if (mean_evaluated != mean) j["optimizer_mean_snapped_angles"] = mean_evaluated;
+  j["optimizer_mean_descriptors"] = io::descriptors_to_json(
+      geometry::describe(geometry::build_cluster(geometry::Blueprint::from_angles(mean_evaluated), 0.5)));
+  j["note"] = config.dem() || objective.surrogate
+                  ? "With a noisy fitness the best single evaluation is optimistically biased; "
+                    "optimizer_mean_angles is the search distribution's centre, and final.json (final_stage) the "
+                    "re-measured winner."
+                  : "";
+  if (fs::exists(dir / "final.json")) {
+    const json f = io::read_json(dir / "final.json");
+    if (f.value("complete", false)) j["final_stage"] = f["winner"];
+  }
   io::write_json(dir / "best.json", j);
 }
 
@@ -243,19 +382,40 @@ Campaign Campaign::create(const CampaignConfig& config, const fs::path& dir) {
   io::write_json(dir / "config.json", config.to_json());
   const Objective o = config.objective();
   json known = nullptr;
-  if (!o.dem)
+  if (o.from_shape() && !config.second_objective_name)
     if (auto v = geometry::known_optimum(o.geometric, config.n_spheres)) known = o.maximise ? -*v : *v;
-  io::write_json(dir / "campaign.json", {{"name", config.name},
-                                         {"known_optimum", known},
-                                         {"objective", o.name},
-                                         {"quantity", o.quantity},
-                                         {"quantity_label", o.quantity_label},
-                                         {"display_scale", o.display_scale},
-                                         {"sense", o.maximise ? "maximise" : "minimise"},
-                                         {"n_spheres", config.n_spheres}});
+  json header = {{"name", config.name},
+                 {"known_optimum", known},
+                 {"objective", o.name},
+                 {"quantity", o.quantity},
+                 {"quantity_label", o.quantity_label},
+                 {"display_scale", o.display_scale},
+                 {"display_unit", o.display_unit},
+                 {"sense", o.maximise ? "maximise" : "minimise"},
+                 {"dem", config.dem()},
+                 {"noisy", config.dem() || o.surrogate},
+                 {"n_spheres", config.n_spheres}};
+  if (const auto second = config.second_objective())
+    header["second"] = {{"objective", second->name},
+                        {"quantity", second->quantity},
+                        {"quantity_label", second->quantity_label},
+                        {"display_scale", second->display_scale},
+                        {"display_unit", second->display_unit},
+                        {"sense", second->maximise ? "maximise" : "minimise"},
+                        {"weight", config.pareto.weight},
+                        {"scales", config.pareto_scales()}};
+  io::write_json(dir / "campaign.json", header);
   io::write_json(dir / "checkpoint.json",
                  {{"format", kCheckpointFormat}, {"generation", 1}, {"optimizer", optimizer->state()}});
-  append_log(dir, "created campaign '" + config.name + "' (" + o.name + ", n = " + std::to_string(config.n_spheres) + ")");
+  append_log(dir, "created campaign '" + config.name + "' (" + o.name +
+                      (config.second_objective_name ? " and " + *config.second_objective_name : std::string()) +
+                      ", n = " + std::to_string(config.n_spheres) + ")");
+  if (config.dem())
+    append_log(dir, "triaxial protocol preset: " + config.triaxial.value("preset", std::string("fitness")) +
+                        (config.objective().needs_full_protocol ||
+                                 (config.second_objective() && config.second_objective()->needs_full_protocol)
+                             ? " (the objective needs the curve past its peak)"
+                             : ""));
   return Campaign(config, dir);
 }
 
@@ -268,9 +428,69 @@ Campaign Campaign::open(const fs::path& dir) {
   return Campaign(CampaignConfig::from_json(io::read_json(dir / "config.json"), ""), dir);
 }
 
+namespace {
+
+/// The noise of one replicate's fitness for racing: pooled over the candidates of earlier
+/// generations with several replicates (deterministic: only finished generations count),
+/// with a prior of noise_cv_prior x |typical value| weighing as 10 degrees of freedom.
+double racing_noise_sd(const Ledger& ledger, long generation, double prior_sd) {
+  double ss = 0.0;
+  long dof = 0;
+  for (const auto& r : ledger.records()) {
+    if (r.value("kind", "") != "evaluation" || r["generation"].get<long>() >= generation) continue;
+    if (!r.contains("fitness_replicates")) continue;
+    const auto v = r["fitness_replicates"].get<std::vector<double>>();
+    if (v.size() < 2) continue;
+    const opt::ReplicateStats st = opt::replicate_stats(v);
+    ss += st.sd * st.sd * (st.n - 1);
+    dof += st.n - 1;
+  }
+  constexpr double prior_dof = 10.0;
+  return std::sqrt((ss + prior_dof * prior_sd * prior_sd) / (static_cast<double>(dof) + prior_dof));
+}
+
+/// The final stage's shapes: the search distribution's centre (if asked) and the best
+/// candidates by their measured fitness, one per distinct shape. Deterministic from the
+/// ledger and the optimiser's state.
+struct Finalist {
+  std::string label;            ///< "distribution centre" or the candidate's id
+  std::vector<double> angles;   ///< blueprint evaluated (snapped where the campaign snaps)
+  double search_fitness = NAN;  ///< the value the search measured (NaN for the centre)
+};
+
+std::vector<Finalist> choose_finalists(const CampaignConfig& config, const Ledger& ledger, const opt::Optimizer& optimizer) {
+  std::vector<Finalist> out;
+  std::vector<geometry::Cluster> shapes;
+  const double tol = config.final_stage.distinct_shape_distance;
+  auto add = [&](Finalist f) {
+    const auto cluster = geometry::build_cluster(geometry::Blueprint::from_angles(f.angles), 0.5);
+    for (const auto& s : shapes)
+      if (geometry::shape_distance(s, cluster) <= tol) return;
+    shapes.push_back(cluster);
+    out.push_back(std::move(f));
+  };
+  if (config.final_stage.include_mean) {
+    const auto s = optimizer.summary();
+    add({"distribution centre", evaluated_angles(config, std::vector<double>(s.mean.data(), s.mean.data() + s.mean.size())), NAN});
+  }
+  std::vector<const json*> ranked;
+  for (const auto& r : ledger.records())
+    if (r.value("kind", "") == "evaluation" && r["status"] == "ok") ranked.push_back(&r);
+  std::stable_sort(ranked.begin(), ranked.end(),
+                   [](const json* a, const json* b) { return told_fitness(*a) < told_fitness(*b); });
+  for (const json* r : ranked) {
+    if (static_cast<int>(out.size()) >= config.final_stage.candidates) break;
+    add({(*r)["id"].get<std::string>(), (*r)["blueprint"]["angles"].get<std::vector<double>>(), told_fitness(*r)});
+  }
+  return out;
+}
+
+}  // namespace
+
 CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness, const CampaignCallbacks& callbacks) {
   const auto wall0 = std::chrono::steady_clock::now();
   const Objective objective = config_.objective();
+  const std::vector<Objective> objectives = config_.objectives();
   Ledger ledger(dir_ / "evaluations.jsonl");
   if (ledger.repaired_bytes() > 0)
     append_log(dir_, "ledger: dropped a torn last line of " + std::to_string(ledger.repaired_bytes()) +
@@ -312,13 +532,47 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
     if (p.has_best) {
       line << "  best " << std::setprecision(5) << p.best_quantity * objective.display_scale;
       if (p.best_stderr > 0) line << " +- " << std::setprecision(2) << p.best_stderr * objective.display_scale;
-      line << (objective.dem ? " MPa" : "");
+      line << objective.display_unit;
     }
     if (stats.failed) line << "  failed " << stats.failed;
     if (evaluated_now > 0) line << "  " << format_duration(p.seconds_per_evaluation) << "/eval";
     if (p.eta_seconds >= 0) line << "  ETA " << format_duration(p.eta_seconds);
     p.line = line.str();
     return p;
+  };
+
+  // Runs the tasks not yet in the ledger; every result goes to the ledger at once and to
+  // `finished`. Tasks already in the ledger are taken from it (their x must match).
+  std::set<int> touched;  // candidates of this generation with a replicate evaluated in this call
+  auto run_tasks = [&](const std::vector<Task>& tasks, std::map<int, std::vector<json>>& finished,
+                       const std::function<void(int)>& on_candidate_result) {
+    std::vector<Task> pending;
+    for (const auto& task : tasks) {
+      if (const json* done = ledger.find(task.id)) {
+        if ((*done)["x"].get<std::vector<double>>() != task.x)
+          throw std::logic_error("ledger entry " + task.id + " was evaluated at another point than the checkpoint "
+                                 "asks for: the ledger does not belong to this checkpoint");
+        finished[task.candidate].push_back(*done);
+      } else {
+        pending.push_back(task);
+      }
+    }
+    std::map<std::string, const Task*> by_id;
+    for (const auto& t : pending) by_id[t.id] = &t;
+    evaluator.evaluate(pending, fitness, [&](const TaskResult& result) {
+      const Task& task = *by_id.at(result.id);
+      json record = replicate_record(task, result);
+      if (task.generation < 0) record["stage"] = "final";
+      ledger.append(record);
+      finished[task.candidate].push_back(record);
+      touched.insert(task.candidate);
+      if (on_candidate_result) on_candidate_result(task.candidate);
+    });
+    // Results arrive in any order (MPI); every statistic is taken in replicate order, so a
+    // serial, a resumed and an MPI campaign sum the same numbers in the same order.
+    for (auto& [c, list] : finished)
+      std::stable_sort(list.begin(), list.end(),
+                       [](const json& a, const json& b) { return a["replicate"].get<int>() < b["replicate"].get<int>(); });
   };
 
   std::string termination;
@@ -348,29 +602,20 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
       termination = opt::to_string(optimizer->summary().termination);
       break;
     }
-    const int replicates = config_.fitness.replicates;
-    std::vector<Task> pending;
-    std::map<int, std::vector<json>> finished;  // candidate -> replicate records
-    for (int c = 0; c < static_cast<int>(xs.size()); ++c) {
-      const std::vector<double> x(xs[c].data(), xs[c].data() + xs[c].size());
-      for (int r = 0; r < replicates; ++r) {
-        Task task{replicate_id(generation, c, r), static_cast<int>(generation), c, r, x,
-                  replicate_seed(config_, generation, c, r)};
-        if (const json* done = ledger.find(task.id)) {
-          if ((*done)["x"].get<std::vector<double>>() != x)
-            throw std::logic_error("ledger entry " + task.id + " was evaluated at another point than the checkpoint "
-                                   "asks for: the ledger does not belong to this checkpoint");
-          finished[c].push_back(*done);
-        } else {
-          pending.push_back(std::move(task));
-        }
-      }
+    const int n_candidates = static_cast<int>(xs.size());
+    std::vector<std::vector<double>> asked(n_candidates), evaluated(n_candidates);
+    for (int c = 0; c < n_candidates; ++c) {
+      asked[c].assign(xs[c].data(), xs[c].data() + xs[c].size());
+      evaluated[c] = evaluated_angles(config_, asked[c]);
     }
+    std::map<int, std::vector<json>> finished;  // candidate -> replicate records
+    touched.clear();
+    std::vector<int> planned(n_candidates, config_.fitness.replicates);  // replicates asked for so far
     long sequence = stats.evaluations;
     auto finalize = [&](int c) {
       const std::string id = candidate_id(generation, c);
       if (ledger.find(id)) return;
-      const json record = finalize_candidate(config_, objective, generation, c, xs[c], finished[c], ++sequence);
+      const json record = finalize_candidate(config_, generation, c, xs[c], evaluated[c], finished[c], ++sequence);
       ledger.append(record);
       stats.add(record);
       if (config_.outputs.keep_runs == "none" || (config_.outputs.keep_runs == "failed" && record["status"] == "ok"))
@@ -385,24 +630,96 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
       }
       if (callbacks.progress) callbacks.progress(p);
     };
-    std::map<std::string, const Task*> by_id;
-    for (const auto& t : pending) by_id[t.id] = &t;
-    evaluator.evaluate(pending, fitness, [&](const TaskResult& result) {
-      const Task& task = *by_id.at(result.id);
-      const json record = replicate_record(task, result);
-      ledger.append(record);
-      finished[task.candidate].push_back(record);
-      if (static_cast<int>(finished[task.candidate].size()) == replicates) {
-        ++evaluated_now;
-        finalize(task.candidate);
+    auto make_tasks = [&](int c, int from, int to) {
+      std::vector<Task> tasks;
+      for (int r = from; r < to; ++r)
+        tasks.push_back({replicate_id(generation, c, r), static_cast<int>(generation), c, r, evaluated[c],
+                         replicate_seed(config_, generation, c, r)});
+      return tasks;
+    };
+    const bool racing = config_.fitness.racing.enabled && n_candidates >= 3;
+    {
+      std::vector<Task> tasks;
+      for (int c = 0; c < n_candidates; ++c)
+        for (auto& t : make_tasks(c, 0, planned[c])) tasks.push_back(std::move(t));
+      run_tasks(tasks, finished, [&](int c) {
+        if (!racing && static_cast<int>(finished[c].size()) == planned[c]) {
+          ++evaluated_now;
+          std::stable_sort(finished[c].begin(), finished[c].end(), [](const json& a, const json& b) {
+            return a["replicate"].get<int>() < b["replicate"].get<int>();
+          });
+          finalize(c);
+        }
+      });
+    }
+    if (racing) {
+      // Rounds of one more packing for every candidate whose side of the selection boundary
+      // is uncertain; each round's decision depends only on finished values, so a resumed or
+      // an MPI campaign makes the same decisions.
+      const int mu = n_candidates / 2;
+      while (true) {
+        std::vector<std::vector<double>> values(n_candidates);
+        double typical = 0.0;
+        int counted = 0;
+        for (int c = 0; c < n_candidates; ++c) {
+          const auto unit = geometry::build_cluster(geometry::Blueprint::from_angles(evaluated[c]), 0.5);
+          const auto shape = shape_values(objectives, unit);
+          for (const auto& r : finished[c])
+            if (const auto f = replicate_fitness(config_, objectives, r, shape)) values[c].push_back(*f);
+          if (!values[c].empty()) {
+            typical += std::abs(values[c].front());
+            ++counted;
+          }
+        }
+        if (counted == 0) break;
+        const double prior = config_.fitness.racing.noise_cv_prior * typical / counted;
+        const double sd = racing_noise_sd(ledger, generation, prior);
+        opt::RacingOptions ro;
+        ro.max_replicates = config_.fitness.racing.max_replicates;
+        ro.confidence_z = config_.fitness.racing.confidence_z;
+        // A candidate's replicate count is what was planned (failed replicates count too).
+        std::vector<int> more;
+        for (int c : opt::racing_candidates(values, mu, sd, ro))
+          if (planned[c] < ro.max_replicates) more.push_back(c);
+        if (more.empty()) break;
+        std::vector<Task> tasks;
+        for (int c : more) {
+          for (auto& t : make_tasks(c, planned[c], planned[c] + 1)) tasks.push_back(std::move(t));
+          ++planned[c];
+        }
+        run_tasks(tasks, finished, {});
       }
-    });
+      for (int c = 0; c < n_candidates; ++c) {
+        if (!ledger.find(candidate_id(generation, c)) && touched.count(c)) ++evaluated_now;
+        finalize(c);
+      }
+    }
     std::vector<double> f;
-    for (int c = 0; c < static_cast<int>(xs.size()); ++c) {
+    for (int c = 0; c < n_candidates; ++c) {
       finalize(c);  // candidates whose replicates all came from the ledger
       f.push_back(told_fitness(*ledger.find(candidate_id(generation, c))));
     }
     optimizer->tell(xs, f);
+    // Where the search distribution's centre is now (the convergence diagnostic of a noisy
+    // campaign: its drift, not the luckiest value).
+    if (!ledger.find(generation_id(generation))) {
+      const auto s = optimizer->summary();
+      const std::vector<double> mean(s.mean.data(), s.mean.data() + s.mean.size());
+      const std::vector<double> mean_eval = evaluated_angles(config_, mean);
+      ledger.append({{"id", generation_id(generation)},
+                     {"kind", "generation"},
+                     {"generation", generation},
+                     {"mean_angles", mean},
+                     {"mean_evaluated_angles", mean_eval},
+                     {"sigma", s.sigma},
+                     {"simulations", [&] {
+                        long n = 0;
+                        for (int c = 0; c < n_candidates; ++c) n += static_cast<long>(finished[c].size());
+                        return n;
+                      }()},
+                     {"mean_descriptors", io::descriptors_to_json(geometry::describe(
+                                              geometry::build_cluster(geometry::Blueprint::from_angles(mean_eval), 0.5)))}});
+    }
     ++generation;
     ledger.sync();  // the checkpoint never runs ahead of the ledger on disk
     io::write_json(dir_ / "checkpoint.json",
@@ -411,7 +728,7 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
     if (stats.best) write_best(dir_, config_, *stats.best, *optimizer);
     if (config_.outputs.shapes) {
       const json* gen_best = nullptr;
-      for (int c = 0; c < static_cast<int>(xs.size()); ++c) {
+      for (int c = 0; c < n_candidates; ++c) {
         const json* r = ledger.find(candidate_id(generation - 1, c));
         if (r && (*r)["status"] == "ok" && (!gen_best || told_fitness(*r) < told_fitness(*gen_best))) gen_best = r;
       }
@@ -432,12 +749,83 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
     }
   }
 
+  // The final stage: the most promising shapes re-measured on fresh packings.
+  double final_core_seconds = 0.0;
+  if (termination != "stopped by the caller" && config_.final_stage.candidates > 0 && stats.best) {
+    const std::vector<Finalist> finalists = choose_finalists(config_, ledger, *optimizer);
+    std::vector<Task> tasks;
+    for (int k = 0; k < static_cast<int>(finalists.size()); ++k)
+      for (int r = 0; r < config_.final_stage.replicates; ++r)
+        tasks.push_back({final_id(k, r), -1, k, r, finalists[k].angles, final_seed(config_, r)});
+    append_log(dir_, "final stage: " + std::to_string(finalists.size()) + " shapes x " +
+                         std::to_string(config_.final_stage.replicates) + " fresh packings");
+    std::map<int, std::vector<json>> finished;
+    run_tasks(tasks, finished, {});
+    std::vector<std::vector<double>> values(finalists.size());
+    json list = json::array();
+    for (int k = 0; k < static_cast<int>(finalists.size()); ++k) {
+      const auto unit = geometry::build_cluster(geometry::Blueprint::from_angles(finalists[k].angles), 0.5);
+      const auto shape = shape_values(objectives, unit);
+      std::vector<std::vector<double>> q(objectives.size());
+      json quantities = json::object();
+      double core = 0;
+      for (const auto& r : finished[k]) {
+        core += r.value("core_seconds", 0.0);
+        if (const auto f = replicate_fitness(config_, objectives, r, shape)) {
+          values[k].push_back(*f);
+          for (std::size_t o = 0; o < objectives.size(); ++o)
+            q[o].push_back(*replicate_quantity(objectives[o], r, shape[o]));
+        }
+      }
+      final_core_seconds += core;
+      json entry = {{"label", finalists[k].label},
+                    {"angles", finalists[k].angles},
+                    {"centers", io::cluster_to_json(geometry::build_cluster(
+                                    geometry::Blueprint::from_angles(finalists[k].angles), sphere_radius_for(config_)))["centers"]},
+                    {"descriptors", io::descriptors_to_json(geometry::describe(unit))},
+                    {"search_fitness", std::isfinite(finalists[k].search_fitness) ? json(finalists[k].search_fitness) : json(nullptr)},
+                    {"replicates", finished[k].size()},
+                    {"core_seconds", core},
+                    {"fitness_values", values[k]}};
+      for (std::size_t o = 0; o < objectives.size(); ++o) {
+        const json m = mean_and_stderr(q[o]);
+        const std::string key = o == 0 ? "quantity" : "quantity2";
+        entry[key] = m["mean"];
+        entry[key + "_stderr"] = m["stderr"];
+        entry[key + "_values"] = q[o];
+      }
+      list.push_back(entry);
+    }
+    const opt::FinalRanking ranking = opt::rank_final(values);
+    json final_json = {{"complete", true},
+                       {"finalists", list},
+                       {"replicates_per_shape", config_.final_stage.replicates},
+                       {"pooled_sd_of_fitness", ranking.pooled_sd},
+                       {"core_seconds", final_core_seconds},
+                       {"search_core_seconds", stats.core_seconds},
+                       {"winner", nullptr}};
+    if (ranking.winner >= 0) {
+      json w = list[ranking.winner];
+      w["index"] = ranking.winner;
+      w["probability_better_than_runner_up"] = ranking.probability_winner_better;
+      w["runner_up"] = ranking.runner_up >= 0 ? list[ranking.runner_up]["label"] : json(nullptr);
+      final_json["winner"] = w;
+      final_json["order"] = ranking.order;
+      final_json["probability_winner_better"] = ranking.probability_winner_better;
+    }
+    io::write_json(dir_ / "final.json", final_json);
+    if (stats.best) write_best(dir_, config_, *stats.best, *optimizer);
+    if (ranking.winner >= 0)
+      append_log(dir_, "final stage: winner " + list[ranking.winner]["label"].get<std::string>() +
+                           ", P(better than the runner-up) = " + fmt_probability(ranking.probability_winner_better));
+  }
+
   summary.termination = termination;
   summary.generations = generation - 1;
   summary.evaluations = stats.evaluations;
   summary.evaluated_now = evaluated_now;
   summary.failed = stats.failed;
-  summary.core_hours = stats.core_seconds / 3600.0;
+  summary.core_hours = (stats.core_seconds + final_core_seconds) / 3600.0;
   if (stats.best) {
     summary.best_fitness = told_fitness(*stats.best);
     summary.best_quantity = (*stats.best)["quantity"].get<double>();

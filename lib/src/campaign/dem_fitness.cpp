@@ -1,5 +1,7 @@
 // The triaxial-modulus fitness: one task = one packing seed of one candidate shape, run in an
 // isolated LIGGGHTS worker so a candidate that crashes the engine is a failed status.
+#include <cmath>
+
 #include "granevo/campaign/campaign.hpp"
 #include "granevo/error.hpp"
 
@@ -35,7 +37,28 @@ public:
       r.message = result.ok() && !r.ok ? "the modulus estimator gave no finite value" : result.message;
       r.core_seconds = result.core_seconds;
       r.wall_seconds = result.wall_seconds;
+      // Every quantity a campaign objective can name comes from this one run (config.cpp,
+      // parse_objective); the value stays the modulus.
+      double dilatancy = NAN, peak = NAN;
+      bool peak_at_end = false;
+      const auto& curve = result.curve;
+      if (curve.size() > 0 && curve.volumetric_strain.size() == curve.size()) {
+        std::size_t at = 0;
+        for (std::size_t i = 0; i < curve.size(); ++i)
+          if (curve.axial_stress_Pa[i] - curve.lateral_stress_Pa[i] > curve.axial_stress_Pa[at] - curve.lateral_stress_Pa[at])
+            at = i;
+        peak = curve.axial_stress_Pa[at] - curve.lateral_stress_Pa[at];
+        dilatancy = curve.volumetric_strain[at];
+        peak_at_end = at + 1 >= curve.size();
+      }
       r.details = {{"estimator", result.estimator},
+                   {"youngs_modulus_Pa", result.youngs_modulus_Pa},
+                   {"peak_deviator_Pa", std::isfinite(peak) ? peak : result.figures.peak_deviator_Pa},
+                   {"strain_at_peak", result.figures.strain_at_peak},
+                   {"volumetric_strain_at_peak", dilatancy},
+                   {"peak_at_end_of_test", peak_at_end},
+                   {"final_strain", curve.size() ? curve.axial_strain.back() : NAN},
+                   {"final_volumetric_strain", result.figures.final_volumetric_strain},
                    {"secant_0_25_Pa", result.secant_0_25_Pa},
                    {"secant_0_5_Pa", result.secant_0_5_Pa},
                    {"confining_pressure_measured_Pa", result.confining_pressure_measured_Pa},

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "granevo/error.hpp"
+#include "granevo/geometry/descriptors.hpp"
 
 namespace granevo::geometry {
 
@@ -58,6 +59,30 @@ Blueprint named_shape(const std::string& name) {
   std::string names;
   for (const auto& n : shape_names()) names += (names.empty() ? "" : ", ") + n;
   throw InputError("shape", "must be one of " + names, "'" + name + "'");
+}
+
+std::vector<Removal> distinct_removals(const Cluster& cluster, double tolerance) {
+  validate_cluster(cluster, 1e-7);
+  std::vector<Removal> out;
+  for (int k = 0; k < cluster.size(); ++k) {
+    Cluster rest{cluster.sphere_radius, {}};
+    for (int i = 0; i < cluster.size(); ++i)
+      if (i != k) rest.centers.push_back(cluster.centers[i]);
+    try {
+      validate_cluster(rest, 1e-7);
+    } catch (const InputError&) {
+      continue;  // removing k splits the particle
+    }
+    bool known = false;
+    for (auto& r : out)
+      if (shape_distance(r.cluster, rest) <= tolerance * cluster.diameter()) {
+        r.removed.push_back(k);
+        known = true;
+        break;
+      }
+    if (!known) out.push_back({std::move(rest), {k}});
+  }
+  return out;
 }
 
 std::vector<std::string> shape_names() {

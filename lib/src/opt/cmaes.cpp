@@ -242,6 +242,10 @@ struct CmaEs::Impl {
     std::vector<Eigen::VectorXd> xs;
     xs.reserve(static_cast<std::size_t>(p.lambda));
     for (int k = 0; k < p.lambda; ++k) {
+      if (opt.mirrored && k % 2 == 1) {
+        xs.push_back(2.0 * m - xs.back());  // the mirror of the previous candidate through the mean
+        continue;
+      }
       const Eigen::VectorXd z = rng.normal_vector(n);
       xs.push_back(m + sigma * (B * D.cwiseProduct(z)));
     }
@@ -495,6 +499,7 @@ struct CmaEs::Impl {
     std::string s = "cmaes (" + to_string(opt.variant);
     if (opt.restarts.strategy != RestartStrategy::None) s += ", " + to_string(opt.restarts.strategy);
     if (opt.noise.enabled) s += ", noise handling";
+    if (opt.mirrored) s += ", mirrored";
     return s + ")";
   }
 

@@ -129,6 +129,10 @@ void Options::validate(int dimension, const std::string& where) const {
   if (restarts.strategy != RestartStrategy::None && restarts.start == RestartStart::Uniform)
     require(!lower.empty(), r + ".start", "uniform needs " + at("lower") + " and " + at("upper"), "'uniform'");
 
+  if (mirrored)
+    require(algorithm == Algorithm::Cmaes, at("mirrored"), "mirrored sampling is a CMA-ES option; must be false for " +
+            to_string(algorithm), "true");
+
   const std::string nz = at("noise");
   if (noise.enabled)
     require(algorithm == Algorithm::Cmaes, nz + ".enabled", "noise handling is a CMA-ES option; must be false for " +
@@ -209,6 +213,7 @@ nlohmann::json Options::to_json() const {
                     {"steps", annealing.steps},
                     {"adapt_interval", annealing.adapt_interval}};
   j["cap_condition"] = cap_condition;
+  j["mirrored"] = mirrored;
   j["record_history"] = record_history;
   return j;
 }
@@ -232,6 +237,7 @@ Options Options::from_json(const nlohmann::json& j, const std::string& where) {
   r.get("upper", o.upper);
   r.get("record_history", o.record_history);
   r.get("cap_condition", o.cap_condition);
+  r.get("mirrored", o.mirrored);
 
   if (r.has("restarts")) {
     const json& v = r.raw("restarts");

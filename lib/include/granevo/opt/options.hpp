@@ -122,6 +122,11 @@ struct Options {
   /// flat directions (the blueprint objectives) drive cond(C) up like 1/sigma^2 while still
   /// converging. false: the tutorial's condition-number termination.
   bool cap_condition = true;
+  /// CMA-ES: mirrored sampling (Brockhoff, Auger, Hansen, Arnold & Hohm 2010): candidates
+  /// come in pairs m + sigma y and m - sigma y (an odd lambda ends with an unpaired one). With a
+  /// noisy fitness the pair's two values share the step and differ in its sign, so the mean's
+  /// update carries less of the noise (docs/optimizer.md, "Noise-aware selection").
+  bool mirrored = false;
   /// Keep one GenerationRecord per generation in the summary (and the saved state).
   bool record_history = true;
 
