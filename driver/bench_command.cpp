@@ -18,6 +18,7 @@
 #include "granevo/geometry/descriptors.hpp"
 #include "granevo/geometry/objectives.hpp"
 #include "granevo/geometry/relax.hpp"
+#include "granevo/geometry/shapes.hpp"
 #include "granevo/io/cluster_io.hpp"
 #include "granevo/io/files.hpp"
 #include "granevo/opt/cmaes.hpp"
@@ -468,6 +469,76 @@ void run_clusters(const ClustersArgs& a) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// bench rule: the paper's rule for the stiffest n-cluster, the most compact (n+1)-cluster minus
+// one sphere, every distinct removal, as blueprints (for the campaign table).
+
+struct RuleArgs {
+  int n = 4;
+  std::string objective = "second-moment";
+  int seeds = 4;
+  bool json = false;
+};
+
+void run_rule(const RuleArgs& a) {
+  if (a.n < 2 || a.n > 11) throw InputError("--n", "must be in [2, 11] (the (n+1)-cluster needs a known optimum)", std::to_string(a.n));
+  check_positive(a.seeds, "--seeds");
+  const ClusterSetup c = cluster_setup(a.objective, a.n + 1);
+  // The most compact (n+1)-cluster: the polished BIPOP search of `bench clusters`, best of a
+  // few seeds, checked against the known optimum.
+  opt::Options o = cluster_options(a.n + 1, "full", "bipop", 1.0, 0, 1000000);
+  o.stop.target = target_for(c.reference.value, 1e-10);
+  double best = std::numeric_limits<double>::infinity();
+  Eigen::VectorXd best_x;
+  for (int s = 1; s <= a.seeds; ++s) {
+    o.seed = static_cast<std::uint64_t>(s);
+    const ClusterRun r = run_cluster(c, o, o.seed, false, {}, true);
+    if (r.best_f < best) {
+      best = r.best_f;
+      best_x = r.best_x;
+    }
+  }
+  const double err = error_against(best, c.reference.value);
+  if (err > 1e-10)
+    throw std::runtime_error("bench rule: the search did not reach the known optimum of " + a.objective + " n = " +
+                             std::to_string(a.n + 1) + " (relative error " + to_message(err) + ")");
+  const auto compact =
+      geometry::build_cluster(geometry::Blueprint::from_angles({best_x.data(), best_x.data() + best_x.size()}), 0.5);
+  json shapes = json::array();
+  for (const auto& removal : geometry::distinct_removals(compact)) {
+    const geometry::Deconstruction d = geometry::deconstruct(removal.cluster);
+    const auto rebuilt = geometry::build_cluster(d.blueprint, 0.5);
+    json entry = io::descriptors_to_json(geometry::describe(rebuilt));
+    entry["angles"] = d.blueprint.angles();
+    entry["exact"] = d.exact;
+    entry["removed"] = removal.removed;
+    entry["equivalent_removals"] = removal.removed.size();
+    entry["centers"] = io::cluster_to_json(rebuilt)["centers"];
+    shapes.push_back(entry);
+  }
+  const json out = {{"benchmark", "rule"},
+                    {"n", a.n},
+                    {"objective", a.objective},
+                    {"compact_cluster_n", a.n + 1},
+                    {"compact_value", best},
+                    {"compact_reference", c.reference.value},
+                    {"compact_angles", std::vector<double>(best_x.data(), best_x.data() + best_x.size())},
+                    {"compact_contacts", geometry::contact_pairs(compact).size()},
+                    {"shapes", shapes}};
+  print(out, a.json, [&] {
+    std::cout << "most compact " << a.n + 1 << "-cluster (" << a.objective << " " << std::setprecision(12) << best
+              << ", " << geometry::contact_pairs(compact).size() << " contacts) minus one sphere: " << shapes.size()
+              << " distinct shape(s)\n";
+    for (const auto& sh : shapes)
+      std::cout << "  " << sh["contacts"] << " contacts, aspect ratio " << sh["aspect_ratio"] << ", removing any of "
+                << sh["removed"].dump() << ": --angles=" << [&] {
+                     std::string t;
+                     for (const auto& v : sh["angles"]) t += (t.empty() ? "" : ",") + to_message(v.get<double>());
+                     return t;
+                   }() << "\n";
+  });
+}
+
+// ---------------------------------------------------------------------------------------------
 // bench trace
 
 struct TraceArgs {
@@ -758,6 +829,16 @@ void add_bench_command(CLI::App& app) {
                  "deconstruct it back into a blueprint (its evaluations count); none: CMA-ES alone");
   cl->add_flag("--json", ca->json, "Print JSON: success_probability, median_evaluations, best_value, runs");
   cl->callback([ca] { run_clusters(*ca); });
+
+  auto ra = std::make_shared<RuleArgs>();
+  CLI::App* ru = bench->add_subcommand(
+      "rule", "The paper's rule for the stiffest n-cluster: the most compact (n+1)-cluster minus one sphere, every "
+              "distinct removal, as blueprints");
+  ru->add_option("--n", ra->n, "Spheres of the particle (the compact cluster has n + 1)")->required();
+  ru->add_option("--objective", ra->objective, "Compactness: second-moment (default) or sum-dist");
+  ru->add_option("--seeds", ra->seeds, "Searches for the compact cluster (default 4)");
+  ru->add_flag("--json", ra->json, "Print JSON: the compact cluster and each distinct shape's angles and descriptors");
+  ru->callback([ra] { run_rule(*ra); });
 
   auto ta = std::make_shared<TraceArgs>();
   CLI::App* tr = bench->add_subcommand(

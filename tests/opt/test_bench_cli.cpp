@@ -2,6 +2,8 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <utility>
 
 #include "cli.hpp"
 
@@ -31,6 +33,28 @@ TEST_CASE("bench cli: clusters reports the success probability on the triangle",
   CHECK(j["median_evaluations"].get<double>() > 0);
 }
 
+TEST_CASE("bench cli: with the polish, BIPOP solves the Sloane cases that defeat it alone", "[unit]") {
+  // Sum of distances n = 9 and second moment n = 10: BIPOP alone reached 0.05 and 0.00 (20 seeds, 2e6 evaluations).
+  for (const auto& [objective, n] : {std::pair<std::string, int>{"sum-dist", 9}, {"second-moment", 10}}) {
+    const auto r = run_cli({"bench", "clusters", "--objective", objective, "--n", std::to_string(n), "--seeds", "4",
+                            "--restarts", "bipop", "--json"});
+    REQUIRE(r.exit_code == 0);
+    const auto j = nlohmann::json::parse(r.out);
+    INFO(objective << " n = " << n);
+    CHECK(j["success_probability"] == 1.0);
+    CHECK(j["polish"] == "relax");
+    CHECK(j["budget"] == 1000000);
+    for (const auto& run : j["runs"]) {
+      CHECK(run["evaluations"].get<long>() <= 1000000 + 200000);  // the budget, overshot by at most a batch or a polish
+      CHECK(run["polish_evaluations"].get<long>() > 0);           // the polish's descents are paid for
+    }
+  }
+  const auto alone = run_cli({"bench", "clusters", "--objective", "sum-dist", "--n", "9", "--seeds", "2", "--restarts",
+                              "none", "--polish", "none", "--json"});
+  REQUIRE(alone.exit_code == 0);
+  CHECK(nlohmann::json::parse(alone.out)["runs"][0]["polish_evaluations"] == 0);
+}
+
 TEST_CASE("bench cli: bad arguments name the option", "[unit]") {
   auto r = run_cli({"bench", "functions", "--function", "sphère", "--dim", "4"});
   CHECK(r.exit_code == 2);
@@ -38,6 +62,9 @@ TEST_CASE("bench cli: bad arguments name the option", "[unit]") {
   r = run_cli({"bench", "clusters", "--objective", "sum-dist", "--n", "13", "--seeds", "1"});
   CHECK(r.exit_code == 2);
   CHECK(r.err.find("--n: must be a sphere count with a known optimum for sum-dist, got 13") != std::string::npos);
+  r = run_cli({"bench", "clusters", "--objective", "sum-dist", "--n", "5", "--polish", "anneal"});
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("--polish: must be relax or none, got 'anneal'") != std::string::npos);
   r = run_cli({"bench", "functions", "--function", "sphere", "--dim", "4", "--variant", "half"});
   CHECK(r.exit_code == 2);
   CHECK(r.err.find("--variant: must be one of full, active, rank-mu, got 'half'") != std::string::npos);

@@ -64,12 +64,6 @@ std::string final_id(int finalist, int replicate) {
   return buffer;
 }
 
-std::string generation_id(long generation) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof buffer, "g%04ld-centre", generation);
-  return buffer;
-}
-
 double sphere_radius_for(const CampaignConfig& c) {
   if (!c.dem()) return 0.5;
   return c.triaxial.contains("particles") && c.triaxial["particles"].contains("sphere_radius_m")
@@ -252,7 +246,7 @@ void remove_run_dir(const fs::path& dir, const std::string& run_dir) {
 
 /// Running totals over the ledger's evaluation records.
 struct Stats {
-  long evaluations = 0, failed = 0;
+  long evaluations = 0, failed = 0, simulations = 0;
   double core_seconds = 0;
   std::optional<json> best;
 
@@ -260,6 +254,7 @@ struct Stats {
     if (r.value("kind", "") != "evaluation") return;
     ++evaluations;
     core_seconds += r.value("core_seconds", 0.0);
+    simulations += static_cast<long>(r.value("replicates", json::array()).size());
     if (r["status"] != "ok") {
       ++failed;
       return;
@@ -589,6 +584,10 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
       termination = "core-hours budget";
       break;
     }
+    if (config_.budget.max_simulations > 0 && stats.simulations >= config_.budget.max_simulations) {
+      termination = "simulations budget";
+      break;
+    }
     if (config_.budget.target && stats.best) {
       const double q = (*stats.best)["quantity"].get<double>();
       if (objective.maximise ? q >= *config_.budget.target : q <= *config_.budget.target) {
@@ -701,24 +700,23 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
     }
     optimizer->tell(xs, f);
     // Where the search distribution's centre is now (the convergence diagnostic of a noisy
-    // campaign: its drift, not the luckiest value).
-    if (!ledger.find(generation_id(generation))) {
+    // campaign: its drift, not the luckiest value). Kept out of the ledger, in centres.jsonl:
+    // a generation redone after a kill appends the same line again (readers keep the last).
+    {
       const auto s = optimizer->summary();
       const std::vector<double> mean(s.mean.data(), s.mean.data() + s.mean.size());
       const std::vector<double> mean_eval = evaluated_angles(config_, mean);
-      ledger.append({{"id", generation_id(generation)},
-                     {"kind", "generation"},
-                     {"generation", generation},
-                     {"mean_angles", mean},
-                     {"mean_evaluated_angles", mean_eval},
-                     {"sigma", s.sigma},
-                     {"simulations", [&] {
-                        long n = 0;
-                        for (int c = 0; c < n_candidates; ++c) n += static_cast<long>(finished[c].size());
-                        return n;
-                      }()},
-                     {"mean_descriptors", io::descriptors_to_json(geometry::describe(
-                                              geometry::build_cluster(geometry::Blueprint::from_angles(mean_eval), 0.5)))}});
+      long simulations = 0;
+      for (int c = 0; c < n_candidates; ++c) simulations += static_cast<long>(finished[c].size());
+      const json line = {{"generation", generation},
+                         {"mean_angles", mean},
+                         {"mean_evaluated_angles", mean_eval},
+                         {"sigma", s.sigma},
+                         {"simulations", simulations},
+                         {"mean_descriptors", io::descriptors_to_json(geometry::describe(
+                                                  geometry::build_cluster(geometry::Blueprint::from_angles(mean_eval), 0.5)))}};
+      std::ofstream centres(dir_ / "centres.jsonl", std::ios::app);
+      centres << line.dump() << '\n';
     }
     ++generation;
     ledger.sync();  // the checkpoint never runs ahead of the ledger on disk
@@ -808,10 +806,13 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
       json w = list[ranking.winner];
       w["index"] = ranking.winner;
       w["probability_better_than_runner_up"] = ranking.probability_winner_better;
+      w["probability_better_than_runner_up_shrunk"] = ranking.probability_winner_better_shrunk;
       w["runner_up"] = ranking.runner_up >= 0 ? list[ranking.runner_up]["label"] : json(nullptr);
       final_json["winner"] = w;
       final_json["order"] = ranking.order;
       final_json["probability_winner_better"] = ranking.probability_winner_better;
+      final_json["probability_winner_better_shrunk"] = ranking.probability_winner_better_shrunk;
+      final_json["spread_of_true_values"] = ranking.tau;
     }
     io::write_json(dir_ / "final.json", final_json);
     if (stats.best) write_best(dir_, config_, *stats.best, *optimizer);

@@ -147,7 +147,8 @@ json CampaignConfig::to_json() const {
             {"budget",
              {{"max_evaluations", budget.max_evaluations},
               {"max_generations", budget.max_generations},
-              {"max_core_hours", budget.max_core_hours}}},
+              {"max_core_hours", budget.max_core_hours},
+              {"max_simulations", budget.max_simulations}}},
             {"fitness",
              {{"replicates", fitness.replicates},
               {"common_random_numbers", fitness.common_random_numbers},
@@ -156,7 +157,8 @@ json CampaignConfig::to_json() const {
                 {"max_replicates", fitness.racing.max_replicates},
                 {"confidence_z", fitness.racing.confidence_z},
                 {"noise_cv_prior", fitness.racing.noise_cv_prior}}},
-              {"surrogate_noise_cv", fitness.surrogate_noise_cv}}},
+              {"surrogate_noise_cv", fitness.surrogate_noise_cv},
+              {"surrogate_exponent", fitness.surrogate_exponent}}},
             {"final_stage",
              {{"candidates", final_stage.candidates},
               {"replicates", final_stage.replicates},
@@ -238,14 +240,17 @@ CampaignConfig CampaignConfig::from_json(const json& j, const std::string& where
   c.budget.max_evaluations = b.integer("max_evaluations", 0, [](long v) { return v >= 0; }, "must be >= 0");
   c.budget.max_generations = b.integer("max_generations", 0, [](long v) { return v >= 0; }, "must be >= 0");
   c.budget.max_core_hours = b.number("max_core_hours", 0.0, [](double v) { return v >= 0; }, "must be >= 0");
+  c.budget.max_simulations = b.integer("max_simulations", 0, [](long v) { return v >= 0; }, "must be >= 0");
   if (b.has("target")) c.budget.target = b.number("target");
   else (void)b.raw("target");
   b.finish();
   const json stop = c.optimizer.value("stop", json::object());
   if (c.budget.max_evaluations == 0 && c.budget.max_generations == 0 && c.budget.max_core_hours == 0 &&
+      c.budget.max_simulations == 0 &&
       (!stop.is_object() || (!stop.contains("max_evaluations") && !stop.contains("max_generations"))))
     throw InputError(r.path_of("budget"),
-                     "needs max_evaluations, max_generations or max_core_hours (a campaign must end)", "none");
+                     "needs max_evaluations, max_generations, max_simulations or max_core_hours (a campaign must end)",
+                     "none");
   for (const char* key : {"max_evaluations", "max_generations"})
     if (stop.is_object() && stop.contains(key) &&
         ((std::string(key) == "max_evaluations" && c.budget.max_evaluations > 0) ||
@@ -278,6 +283,8 @@ CampaignConfig CampaignConfig::from_json(const json& j, const std::string& where
   }
   c.fitness.surrogate_noise_cv =
       f.number("surrogate_noise_cv", 0.049, [](double v) { return v >= 0 && v < 1; }, "must be in [0, 1)");
+  c.fitness.surrogate_exponent =
+      f.number("surrogate_exponent", 3.0, [](double v) { return v >= 0.5 && v <= 6; }, "must be in [0.5, 6]");
   f.finish();
 
   auto fs = r.object("final_stage");

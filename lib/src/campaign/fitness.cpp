@@ -1,6 +1,7 @@
 // The fitnesses a configuration can name.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <ctime>
 
@@ -50,7 +51,7 @@ private:
 /// "surrogate-stiffest": a noisy test function shaped like the DEM modulus (docs/optimizer.md,
 /// "Noise-aware selection"). With r = (S - S_min) / (S_rod - S_min) in [0, 1] from the second
 /// moment S of the shape (S_min the most compact n-cluster, S_rod the straight rod), the
-/// noise-free modulus is E_rod + (E_top - E_rod)(1 - r^3), E_top = 57 MPa, E_rod = 47 MPa:
+/// noise-free modulus is E_rod + (E_top - E_rod)(1 - r^p), E_top = 57 MPa, E_rod = 47 MPa, p = 3:
 /// flat within 1 MPa over the compact half, falling to the rod, as the trimer landscape
 /// measured at 200 clumps (docs/triaxial.md). Each evaluation multiplies it by 1 + cv N(0,1),
 /// N drawn from the seed and the blueprint's bits: independent between shapes even with the
@@ -58,7 +59,7 @@ private:
 /// same for the same shape and seed (a resumed campaign sees the same values).
 class SurrogateFitness : public Fitness {
 public:
-  SurrogateFitness(int n_spheres, double noise_cv) : noise_cv_(noise_cv) {
+  SurrogateFitness(int n_spheres, double noise_cv, double exponent) : noise_cv_(noise_cv), exponent_(exponent) {
     const auto s_min = geometry::known_optimum(geometry::GeometricObjective::SecondMoment, n_spheres);
     if (n_spheres < 3 || !s_min)
       throw InputError("n_spheres", "must be in [3, 12] for objective surrogate-stiffest (a known most compact cluster)",
@@ -70,7 +71,7 @@ public:
   [[nodiscard]] double noise_free(const std::vector<double>& angles) const {
     const auto cluster = geometry::build_cluster(geometry::Blueprint::from_angles(angles), 0.5);
     const double r = std::clamp((geometry::second_moment(cluster) - s_min_) / (s_rod_ - s_min_), 0.0, 1.0);
-    return kRod + (kTop - kRod) * (1.0 - r * r * r);
+    return kRod + (kTop - kRod) * (1.0 - std::pow(r, exponent_));
   }
 
   [[nodiscard]] TaskResult evaluate(const Task& task) const override {
@@ -94,12 +95,13 @@ public:
     return r;
   }
   [[nodiscard]] nlohmann::json describe() const override {
-    return {{"kind", "surrogate"}, {"noise_cv", noise_cv_}, {"top_Pa", kTop}, {"rod_Pa", kRod}};
+    return {{"kind", "surrogate"}, {"noise_cv", noise_cv_}, {"exponent", exponent_}, {"top_Pa", kTop}, {"rod_Pa", kRod}};
   }
 
 private:
   static constexpr double kTop = 57e6, kRod = 47e6;
   double noise_cv_;
+  double exponent_;
   double s_min_ = 0, s_rod_ = 1;
 };
 
@@ -110,9 +112,9 @@ std::unique_ptr<Fitness> make_dem_fitness(const CampaignConfig& config, const st
 std::unique_ptr<Fitness> make_fitness(const CampaignConfig& config, const std::filesystem::path& dir) {
   const Objective objective = config.objective();
   if (config.dem()) return make_dem_fitness(config, dir);
-  if (objective.surrogate) return std::make_unique<SurrogateFitness>(config.n_spheres, config.fitness.surrogate_noise_cv);
+  if (objective.surrogate) return std::make_unique<SurrogateFitness>(config.n_spheres, config.fitness.surrogate_noise_cv, config.fitness.surrogate_exponent);
   for (const auto& o : config.objectives())
-    if (o.surrogate) return std::make_unique<SurrogateFitness>(config.n_spheres, config.fitness.surrogate_noise_cv);
+    if (o.surrogate) return std::make_unique<SurrogateFitness>(config.n_spheres, config.fitness.surrogate_noise_cv, config.fitness.surrogate_exponent);
   return std::make_unique<GeometricFitness>(objective);
 }
 

@@ -65,12 +65,23 @@ std::string write_report(const fs::path& dir, bool plots) {
   const json second = header.value("second", json());
 
   std::vector<const json*> evaluations, failed;
-  std::map<long, const json*> centres;  // generation -> the search distribution's centre after it
-  double core_seconds = 0, final_core_seconds = 0;
-  for (const auto& r : records) {
-    if (r.value("kind", "") == "generation") centres[r["generation"].get<long>()] = &r;
-    if (r.value("stage", "") == "final") final_core_seconds += r.value("core_seconds", 0.0);
+  // generation -> the search distribution's centre after it (centres.jsonl; the last line of a generation wins)
+  std::map<long, json> centres;
+  if (fs::exists(dir / "centres.jsonl")) {
+    std::istringstream in(io::read_text(dir / "centres.jsonl"));
+    for (std::string line; std::getline(in, line);) {
+      if (line.empty()) continue;
+      try {
+        const json c = json::parse(line);
+        centres[c.at("generation").get<long>()] = c;
+      } catch (const std::exception&) {
+        // a torn last line (killed mid-write): the generation is redone on resume
+      }
+    }
   }
+  double core_seconds = 0, final_core_seconds = 0;
+  for (const auto& r : records)
+    if (r.value("stage", "") == "final") final_core_seconds += r.value("core_seconds", 0.0);
   const json* best = nullptr;
   std::map<long, std::vector<const json*>> by_generation;
   for (const auto& r : records) {
@@ -273,7 +284,7 @@ std::string write_report(const fs::path& dir, bool plots) {
     for (const json* r : rs) simulations += (*r)["replicates"].size();
     std::string centre = "-";
     if (centres.count(g)) {
-      const json& c = *centres.at(g);
+      const json& c = centres.at(g);
       const json& d = c["mean_descriptors"];
       centre = (d.contains(shape_key) && d[shape_key].is_number() ? fmt(d[shape_key].get<double>() * shape_scale, 4) : "-") +
                ", " + std::to_string(d["contacts"].get<int>()) + ", " + fmt(c["sigma"].get<double>(), 3);
@@ -298,6 +309,7 @@ std::string write_report(const fs::path& dir, bool plots) {
      << "| `best.stl`, `best.vtk` | the best shape (STL in mm) |\n"
      << "| `shapes/` | the best shape of every generation (VTK; STL where it was a new best) |\n"
      << "| `convergence.png`, `landscape.png` | the plots above |\n"
+     << "| `centres.jsonl` | the search distribution's centre after every generation (angles, descriptors, sigma) |\n"
      << "| `campaign.log` | progress lines |\n";
   if (dem) md << "| `runs/` | one folder per simulation: deck, LIGGGHTS log, stress-strain CSV, result |\n";
   io::write_text(dir / "report.md", md.str());

@@ -53,21 +53,19 @@ double objective(GeometricObjective o, const VectorXd& x, int n, VectorXd* grad,
   }
   // sum-dist: f = sum |r_i|, r_i = c_i - com. grad_k = u_k - mean(u); with
   // P_i = (I - u_i u_i^T) / |r_i|: H_kl = delta_kl P_k - (P_k + P_l) / n + sum_i P_i / n^2.
+  // The descent sees |r| as sqrt(|r|^2 + eps^2), eps = 1e-9 d, so a sphere at the COM (a
+  // kink of f) has a finite Hessian; relax_compact reports the exact f of its result.
   std::vector<Vector3d> u(n);
   std::vector<Eigen::Matrix3d> P(n);
   Vector3d u_mean = Vector3d::Zero();
   Eigen::Matrix3d P_sum = Eigen::Matrix3d::Zero();
   for (int i = 0; i < n; ++i) {
     const Vector3d r = x.segment<3>(3 * i) - com;
-    const double len = r.norm();
+    constexpr double eps2 = 1e-18;
+    const double len = std::sqrt(r.squaredNorm() + eps2);
     f += len;
-    if (len > 1e-12) {
-      u[i] = r / len;
-      P[i] = (Eigen::Matrix3d::Identity() - u[i] * u[i].transpose()) / len;
-    } else {  // a sphere on the COM: the kink's subgradient 0
-      u[i].setZero();
-      P[i].setZero();
-    }
+    u[i] = r / len;
+    P[i] = (Eigen::Matrix3d::Identity() - r * r.transpose() / (len * len)) / len;
     u_mean += u[i] / n;
     P_sum += P[i];
   }

@@ -83,6 +83,30 @@ FinalRanking rank_final(const std::vector<std::vector<double>>& values) {
   const double se = std::hypot(r.stderrs[r.winner], r.stderrs[r.runner_up]);
   const double gap = r.means[r.runner_up] - r.means[r.winner];
   r.probability_winner_better = se > 0.0 ? normal_cdf(gap / se) : (gap > 0.0 ? 1.0 : 0.5);
+  r.probability_winner_better_shrunk = r.probability_winner_better;
+  const int m = static_cast<int>(r.order.size());
+  if (m >= 3) {
+    double grand = 0.0, se2 = 0.0;
+    for (int i : r.order) {
+      grand += r.means[i] / m;
+      se2 += r.stderrs[i] * r.stderrs[i] / m;
+    }
+    double spread = 0.0;
+    for (int i : r.order) spread += (r.means[i] - grand) * (r.means[i] - grand) / (m - 1);
+    const double tau2 = std::max(0.0, spread - se2);
+    r.tau = std::sqrt(tau2);
+    auto posterior = [&](int i, double& mean, double& var) {
+      const double s2 = r.stderrs[i] * r.stderrs[i];
+      const double b = tau2 + s2 > 0.0 ? tau2 / (tau2 + s2) : 0.0;
+      mean = grand + b * (r.means[i] - grand);
+      var = b * s2;
+    };
+    double mw = 0, vw = 0, mr = 0, vr = 0;
+    posterior(r.winner, mw, vw);
+    posterior(r.runner_up, mr, vr);
+    const double sp = std::sqrt(vw + vr);
+    r.probability_winner_better_shrunk = sp > 0.0 ? normal_cdf((mr - mw) / sp) : 0.5;
+  }
   return r;
 }
 

@@ -47,6 +47,7 @@ struct Budget {
   long max_evaluations = 0;      ///< candidates evaluated (each costs `replicates` simulations); 0 = none
   long max_generations = 0;      ///< 0 = none
   double max_core_hours = 0.0;   ///< summed core time of the evaluations; 0 = none
+  long max_simulations = 0;      ///< replicate runs (packings) of the search, racing's included; 0 = none
   std::optional<double> target;  ///< stop once the best quantity reaches it (<= when minimising, >= when maximising)
 };
 
@@ -71,6 +72,9 @@ struct FitnessSettings {
   RacingSettings racing;
   /// Objective "surrogate-stiffest": relative noise of one evaluation (the DEM fitness's 4.9 %).
   double surrogate_noise_cv = 0.049;
+  /// Objective "surrogate-stiffest": the exponent p of its landscape E_rod + (E_top - E_rod)(1 - r^p);
+  /// 3 matches the trimer landscape (flat top), smaller values spread the compact shapes apart.
+  double surrogate_exponent = 3.0;
 };
 
 /// The final stage: once the search ends, the k most promising shapes (the search

@@ -24,7 +24,7 @@ struct RelaxOptions {
 };
 
 struct RelaxResult {
-  Cluster cluster;        ///< the relaxed centres (overlaps below ~1e-13 d)
+  Cluster cluster;        ///< the relaxed centres: contacts exact to ~1e-12 d, no overlap
   double value = 0.0;     ///< the objective of `cluster`
   int iterations = 0;     ///< Newton iterations used
   /// Objective evaluations spent, counted as a finite-difference code would pay them: one per

@@ -44,6 +44,14 @@ struct FinalRanking {
   /// P(winner's true mean < runner-up's) under a normal model with the pooled per-replicate
   /// noise: Phi((m_runner - m_winner) / sqrt(se_w^2 + se_r^2)); 1 with a single finalist.
   double probability_winner_better = 1.0;
+  /// The same with the finalists' means shrunk towards their common mean by empirical Bayes
+  /// (the spread of the true means estimated as tau^2 = max(0, var(means) - mean se^2), each
+  /// mean pulled in by se^2 / (tau^2 + se^2)): the finalists are chosen as the best of many
+  /// noisy values, so their spread is partly noise, and when it is all noise (tau = 0) the
+  /// winner is no more likely than not to be better (0.5). Needs 3 or more finalists (else
+  /// equal to the plain probability).
+  double probability_winner_better_shrunk = 1.0;
+  double tau = 0.0;  ///< the estimated spread (standard deviation) of the finalists' true means
 };
 [[nodiscard]] FinalRanking rank_final(const std::vector<std::vector<double>>& values);
 
