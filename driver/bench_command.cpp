@@ -229,12 +229,14 @@ struct PolishOutcome {
   long evaluations = 0;
 };
 
-PolishOutcome polish_blueprint(const ClusterSetup& c, const Eigen::VectorXd& x, std::uint64_t seed, double target) {
+PolishOutcome polish_blueprint(const ClusterSetup& c, const Eigen::VectorXd& x, std::uint64_t seed, double target,
+                               int hops) {
   PolishOutcome out;
   const auto cluster = geometry::build_cluster(geometry::Blueprint::from_angles({x.data(), x.data() + x.size()}), 0.5);
   geometry::PolishOptions po;
   po.seed = seed;
   po.target = target;
+  po.hops = hops;
   const geometry::RelaxResult polished = geometry::polish_compact(cluster, c.objective, po);
   out.evaluations = polished.evaluations + 1;
   try {
@@ -249,7 +251,7 @@ PolishOutcome polish_blueprint(const ClusterSetup& c, const Eigen::VectorXd& x, 
 }
 
 ClusterRun run_cluster(const ClusterSetup& c, const opt::Options& options, std::uint64_t seed, bool trace,
-                       const Eigen::VectorXd& start = {}, bool polish = false) {
+                       const Eigen::VectorXd& start = {}, bool polish = false, int polish_hops = 10) {
   ClusterRun run;
   const auto optimizer =
       opt::make_optimizer(options, start.size() > 0 ? start : random_blueprint_start(c.n_spheres, seed));
@@ -274,7 +276,7 @@ ClusterRun run_cluster(const ClusterSetup& c, const opt::Options& options, std::
   auto do_polish = [&] {
     if (!polish || run_best_x.size() == 0) return;
     const PolishOutcome p = polish_blueprint(c, run_best_x, splitmix64(seed * 7919ULL + static_cast<std::uint64_t>(run.polishes)),
-                                             target);
+                                             target, polish_hops);
     ++run.polishes;
     run.polish_evaluations += p.evaluations;
     if (p.f < run.best_f) ++run.polish_improvements;
@@ -372,6 +374,7 @@ struct ClustersArgs {
   double lambda_factor = 2.0;
   std::string start_angles;
   std::string polish = "relax";
+  int polish_hops = 10;
   bool json = false;
 };
 
@@ -394,6 +397,7 @@ void run_clusters(const ClustersArgs& a) {
   }
   if (a.polish != "none" && a.polish != "relax")
     throw InputError("--polish", "must be relax or none", "'" + a.polish + "'");
+  if (a.polish_hops < 0) throw InputError("--polish-hops", "must be >= 0", std::to_string(a.polish_hops));
   const bool polish = a.polish == "relax";
   std::vector<long> to_target, to_loose;
   double best_value = std::numeric_limits<double>::infinity();
@@ -403,7 +407,7 @@ void run_clusters(const ClustersArgs& a) {
   long polish_evaluations = 0, all_evaluations = 0;
   for (int s = 1; s <= a.seeds; ++s) {
     o.seed = static_cast<std::uint64_t>(s);
-    const ClusterRun r = run_cluster(c, o, o.seed, false, start, polish);
+    const ClusterRun r = run_cluster(c, o, o.seed, false, start, polish, a.polish_hops);
     const double err = error_against(r.best_f, c.reference.value);
     const bool success = err <= a.target_error;
     successes += success ? 1 : 0;
@@ -446,6 +450,7 @@ void run_clusters(const ClustersArgs& a) {
                     {"start", a.start_angles.empty() ? "every angle uniform: theta in [0, pi], phi in [-pi, pi] (restarts too)"
                                                      : "--start-angles (restarts uniform)"},
                     {"polish", a.polish},
+                    {"polish_hops", a.polish_hops},
                     {"target_error", a.target_error},
                     {"reference", c.reference.value},
                     {"reference_source", c.reference.source},
@@ -465,6 +470,50 @@ void run_clusters(const ClustersArgs& a) {
               << ", median evaluations to target " << out["median_evaluations"].dump() << ", to 1e-2 "
               << out["median_evaluations_to_1e-2"].dump() << ", best value " << best_text.str() << " (reference "
               << std::setprecision(12) << c.reference.value << ")\n";
+  });
+}
+
+// ---------------------------------------------------------------------------------------------
+// bench relax: the polish alone, from random blueprints (no CMA-ES): how often one polished
+// start lands on the known optimum, and what it costs (the baseline the polished BIPOP is
+// compared with in docs/optimizer.md).
+
+struct RelaxArgs {
+  std::string objective = "sum-dist";
+  int n = 9;
+  int starts = 100;
+  int hops = 10;
+  bool json = false;
+};
+
+void run_relax(const RelaxArgs& a) {
+  const ClusterSetup c = cluster_setup(a.objective, a.n);
+  check_positive(a.starts, "--starts");
+  if (a.hops < 0) throw InputError("--hops", "must be >= 0", std::to_string(a.hops));
+  int hits = 0;
+  long evaluations = 0;
+  json starts = json::array();
+  for (int s = 1; s <= a.starts; ++s) {
+    const Eigen::VectorXd x = random_blueprint_start(a.n, static_cast<std::uint64_t>(s));
+    const PolishOutcome p =
+        polish_blueprint(c, x, splitmix64(static_cast<std::uint64_t>(s)), target_for(c.reference.value, 1e-10), a.hops);
+    const double err = error_against(p.f, c.reference.value);
+    hits += err <= 1e-10 ? 1 : 0;
+    evaluations += p.evaluations;
+    starts.push_back({{"start", s}, {"error", err}, {"evaluations", p.evaluations}});
+  }
+  const double rate = static_cast<double>(hits) / a.starts;
+  const json out = {{"benchmark", "relax"},
+                    {"objective", a.objective},
+                    {"n", a.n},
+                    {"starts", a.starts},
+                    {"hops", a.hops},
+                    {"success_per_start", rate},
+                    {"evaluations_per_start", static_cast<double>(evaluations) / a.starts},
+                    {"runs", starts}};
+  print(out, a.json, [&] {
+    std::cout << a.objective << " n=" << a.n << ": " << hits << "/" << a.starts << " polished random starts reach the optimum, "
+              << evaluations / a.starts << " evaluations per start\n";
   });
 }
 
@@ -827,8 +876,19 @@ void add_bench_command(CLI::App& app) {
   cl->add_option("--polish", ca->polish,
                  "relax (default): relax each CMA-ES run's best cluster in Cartesian space into contact and "
                  "deconstruct it back into a blueprint (its evaluations count); none: CMA-ES alone");
+  cl->add_option("--polish-hops", ca->polish_hops, "Basin-hopping moves per polish (default 10; 0: the two descents only)");
   cl->add_flag("--json", ca->json, "Print JSON: success_probability, median_evaluations, best_value, runs");
   cl->callback([ca] { run_clusters(*ca); });
+
+  auto xa = std::make_shared<RelaxArgs>();
+  CLI::App* rx = bench->add_subcommand(
+      "relax", "The clusters benchmark's polish alone, from random blueprints: success per start and its cost");
+  rx->add_option("--objective", xa->objective, "sum-dist or second-moment")->required();
+  rx->add_option("--n", xa->n, "Number of spheres")->required();
+  rx->add_option("--starts", xa->starts, "Random blueprints (default 100)");
+  rx->add_option("--hops", xa->hops, "Basin-hopping moves per polish (default 10)");
+  rx->add_flag("--json", xa->json, "Print JSON");
+  rx->callback([xa] { run_relax(*xa); });
 
   auto ra = std::make_shared<RuleArgs>();
   CLI::App* ru = bench->add_subcommand(

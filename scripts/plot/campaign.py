@@ -1,8 +1,8 @@
 #!/usr/bin/python3
 """Plots of a granevo campaign: convergence and the fitness landscape seen so far.
 
-    scripts/plot/campaign.py DIR        # reads DIR/evaluations.jsonl, writes DIR/convergence.png
-                                        # and DIR/landscape.png
+    scripts/plot/campaign.py DIR        # reads DIR/evaluations.jsonl, writes DIR/convergence.png,
+                                        # DIR/landscape.png and, with two objectives, DIR/pareto.png
 
 Reads the ledger's "evaluation" records (one per candidate): fitness, standard error,
 status and the particle's descriptors. Uses Debian's python3-matplotlib (Agg, no display).
@@ -107,6 +107,41 @@ def main():
     ax.set_title("fitness landscape seen so far")
     fig.tight_layout()
     fig.savefig(directory / "landscape.png", dpi=120)
+    plt.close(fig)
+
+    second = header.get("second")
+    if second:
+        pareto(directory, header, second, [r for r in ok if r.get("quantity2") is not None])
+
+
+def pareto(directory, header, second, ok):
+    """Both objectives of every evaluated candidate, the non-dominated ones joined."""
+    if not ok:
+        return
+    s1, s2 = header.get("display_scale", 1.0) or 1.0, second.get("display_scale", 1.0) or 1.0
+    max1, max2 = header.get("sense") == "maximise", second.get("sense") == "maximise"
+
+    def at_least_as_good(a, b):
+        return ((a["quantity"] >= b["quantity"]) if max1 else (a["quantity"] <= b["quantity"])) and \
+               ((a["quantity2"] >= b["quantity2"]) if max2 else (a["quantity2"] <= b["quantity2"]))
+
+    front = [a for a in ok if not any(b is not a and at_least_as_good(b, a) and not at_least_as_good(a, b) for b in ok)]
+    front.sort(key=lambda r: r["quantity"])
+    fig, ax = plt.subplots(figsize=(7, 4.6))
+    x = [r["quantity"] * s1 for r in ok]
+    y = [r["quantity2"] * s2 for r in ok]
+    ax.errorbar(x, y, xerr=[(r.get("quantity_stderr") or 0) * s1 for r in ok],
+                yerr=[(r.get("quantity2_stderr") or 0) * s2 for r in ok], fmt="none", ecolor="0.75", lw=0.6, zorder=0)
+    sc = ax.scatter(x, y, c=[r["evaluation"] for r in ok], cmap="viridis", s=14, label="evaluated candidates")
+    fig.colorbar(sc, ax=ax, label="evaluation")
+    ax.plot([r["quantity"] * s1 for r in front], [r["quantity2"] * s2 for r in front], "o-", color="C3", ms=6,
+            mfc="none", label=f"Pareto front ({len(front)})")
+    ax.set_xlabel(header.get("quantity_label", "first objective") + (" (maximised)" if max1 else " (minimised)"))
+    ax.set_ylabel(second.get("quantity_label", "second objective") + (" (maximised)" if max2 else " (minimised)"))
+    ax.set_title("two objectives: every candidate, and those no other beats in both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(directory / "pareto.png", dpi=120)
     plt.close(fig)
 
 

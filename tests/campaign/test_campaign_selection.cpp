@@ -101,6 +101,18 @@ TEST_CASE("objectives: unknown names and incomplete two-objective modes are refu
   CHECK(error_of(c).find("objective: is required: one of stiffest") != std::string::npos);
 }
 
+TEST_CASE("every example campaign configuration is valid", "[unit][campaign]") {
+  int n = 0;
+  for (const auto& entry : fs::directory_iterator(fs::path(GRANEVO_SOURCE_DIR) / "examples")) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("evolve_", 0) != 0 || entry.path().extension() != ".json") continue;
+    INFO(name);
+    CHECK_NOTHROW(CampaignConfig::from_json(io::read_json(entry.path())));
+    ++n;
+  }
+  CHECK(n >= 9);
+}
+
 TEST_CASE("objectives: peak strength and dilatancy need the full protocol", "[unit][campaign]") {
   json c = {{"objective", "strongest"}, {"n_spheres", 3}, {"budget", {{"max_evaluations", 10}}}};
   // Without a preset the full 4 % test is chosen (and recorded in the configuration) ...

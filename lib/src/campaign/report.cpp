@@ -207,8 +207,11 @@ std::string write_report(const fs::path& dir, bool plots) {
     if (f["winner"].is_object())
       md << "\n**Winner: " << f["winner"]["label"].get<std::string>() << "**, better than the runner-up ("
          << (f["winner"]["runner_up"].is_string() ? f["winner"]["runner_up"].get<std::string>() : std::string("-"))
-         << ") with probability " << fmt(f["winner"].value("probability_better_than_runner_up", 1.0), 3)
-         << " (normal model, pooled noise). Its blueprint is `final.json` -> winner.angles.\n\n";
+         << ") with probability " << fmt(f["winner"].value("probability_better_than_runner_up_shrunk", 1.0), 3)
+         << " (empirical Bayes: the finalists' means shrunk towards each other by the share of their spread that the "
+            "noise explains; " << fmt(f["winner"].value("probability_better_than_runner_up", 1.0), 3)
+         << " without shrinkage, which is overconfident: the finalists are the best of many noisy values). Its "
+            "blueprint is `final.json` -> winner.angles.\n\n";
   }
 
   // Two objectives: the non-dominated candidates.

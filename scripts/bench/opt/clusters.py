@@ -29,6 +29,8 @@ def main():
     ap.add_argument("--lambda-factor", type=float, default=2.0,
                     help="population growth per restart; 1 = independent restarts at the default lambda")
     ap.add_argument("--objectives", default=",".join(OBJECTIVES))
+    ap.add_argument("--polish", default="relax", help="relax (bench clusters' default) or none")
+    ap.add_argument("--polish-hops", type=int, default=10)
     ap.add_argument("--out", default="s4.json")
     args = ap.parse_args()
     lo, hi = (int(v) for v in args.n.split("-"))
@@ -39,13 +41,13 @@ def main():
             for strategy in args.strategies.split(","):
                 r = c.granevo_json(["bench", "clusters", "--objective", obj, "--n", n, "--seeds", args.seeds,
                                     "--restarts", strategy, "--budget", args.budget, "--lambda-factor",
-                                    args.lambda_factor])
+                                    args.lambda_factor, "--polish", args.polish, "--polish-hops", args.polish_hops])
                 r.pop("best_angles", None)
                 rows.append(r)
                 print(f"{obj} n={n} {strategy}: success {r['success_probability']:.2f}, median evaluations "
                       f"{r['median_evaluations']} (1e-2: {r['median_evaluations_to_1e-2']})", file=sys.stderr, flush=True)
                 c.save(args.out, {"seeds": args.seeds, "budget": args.budget, "lambda_factor": args.lambda_factor,
-                                  "rows": rows})
+                                  "polish": args.polish, "polish_hops": args.polish_hops, "rows": rows})
     plot(rows, args.out.replace(".json", ".png"))
 
 
@@ -88,9 +90,29 @@ def plot(rows, name="s4.png"):
                 row_ax[1].plot([r["dimension"] for r in sub], [r["success_probability"] for r in sub], "^:",
                                color="#2ca02c", label=f"BIPOP, budget {ext['budget']:.0e}")
                 row_ax[1].legend(fontsize=8)
+    polished = os.path.join(c.RESULTS, "s4_polish.json")
+    if name == "s4.png" and os.path.exists(polished):
+        pol = c.load("s4_polish.json")
+        for row_ax, obj in zip(axes, OBJECTIVES):
+            for strategy, style in (("bipop", "D-"), ("none", "x-")):
+                sub = sorted((r for r in pol["rows"] if r["objective"] == obj and r["restarts"] == strategy),
+                             key=lambda r: r["n"])
+                if not sub:
+                    continue
+                label = ("BIPOP" if strategy == "bipop" else "one run") + f" + polish, budget {pol['budget']:.0e}"
+                row_ax[1].plot([r["dimension"] for r in sub], [r["success_probability"] for r in sub], style,
+                               color="k" if strategy == "bipop" else "0.5", label=label, lw=2 if strategy == "bipop" else 1)
+                row_ax[0].plot([r["dimension"] for r in sub if r["median_evaluations"]],
+                               [r["median_evaluations"] for r in sub if r["median_evaluations"]], style,
+                               color="k" if strategy == "bipop" else "0.5", label=label + ": to 1e-10")
+            row_ax[1].legend(fontsize=7)
+            row_ax[0].legend(fontsize=6)
     budget = rows[0]["budget"] if rows else 0
-    fig.suptitle(f"SI Fig S4 reproduced: random blueprints, {rows[0]['seeds'] if rows else 0} seeds, "
-                 f"budget {budget:.0e} evaluations per seed with restarts", fontsize=10)
+    title = (f"SI Fig S4 reproduced: random blueprints, {rows[0]['seeds'] if rows else 0} seeds, "
+             f"budget {budget:.0e} evaluations per seed with restarts")
+    if name == "s4.png" and os.path.exists(polished):
+        title += " (CMA-ES alone); with the Cartesian polish (black, grey) the default budget 1e6"
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     c.save_figure(fig, name)
 

@@ -101,7 +101,11 @@ def run_one(cfg, workdir):
     winner, runner = finals[order[0]], finals[order[1]] if len(order) > 1 else None
     centre = next((f for f in finals if f["label"] == "distribution centre"), None)
     sims = sum(len(r["replicates"]) for r in evaluations)
-    gens = [r for r in ledger if r.get("kind") == "generation"]
+    gens = set()
+    if os.path.exists(os.path.join(out, "centres.jsonl")):
+        for line in open(os.path.join(out, "centres.jsonl")):
+            if line.strip():
+                gens.add(json.loads(line)["generation"])
     return {
         "simulations_search": sims,
         "simulations_total": sims + FINAL_K * FINAL_M,
