@@ -185,14 +185,34 @@ TEST_CASE("racing and the final stage on the noisy surrogate: a re-measured winn
   fs::remove_all(dir);
 }
 
-TEST_CASE("racing campaigns killed at any moment resume to the uninterrupted ledger and winner", "[unit][campaign]") {
+TEST_CASE("racing campaigns killed mid-search or cut inside the final stage resume to the uninterrupted ledger and winner", "[unit][campaign]") {
   const fs::path whole = fresh("race_whole");
   const fs::path config_file = whole.string() + ".json";
-  io::write_json(config_file, surrogate_config(200));
+  io::write_json(config_file, surrogate_config(150));
   REQUIRE(testing::run_cli({"evolve", config_file.string(), "--out", whole.string(), "--quiet"}).exit_code == 0);
   const auto reference = by_id(whole);
   const json reference_final = io::read_json(whole / "final.json");
-  for (std::size_t kill_after : {40u, 200u, 460u}) {  // inside racing rounds, late, inside the final stage
+  const std::size_t lines = read_ledger(whole / "evaluations.jsonl").size();
+  REQUIRE(lines > 100);
+  {
+    // Killed inside the final stage (its 32 replicate lines come last; on the surrogate they
+    // take microseconds, too fast to kill reliably, so the ledger is cut there instead).
+    const fs::path dir = fresh("race_torn");
+    fs::create_directories(dir);
+    for (const char* f : {"config.json", "campaign.json", "checkpoint.json"}) fs::copy_file(whole / f, dir / f);
+    std::ifstream in(whole / "evaluations.jsonl");
+    std::ofstream out(dir / "evaluations.jsonl");
+    std::string line;
+    for (std::size_t k = 0; k + 20 < lines && std::getline(in, line); ++k) out << line << '\n';
+    out.close();
+    REQUIRE(testing::run_cli({"resume", dir.string(), "--quiet"}).exit_code == 0);
+    CHECK(by_id(dir).size() == reference.size());
+    const json f = io::read_json(dir / "final.json");
+    CHECK(f["winner"]["label"] == reference_final["winner"]["label"]);
+    CHECK(f["probability_winner_better"] == reference_final["probability_winner_better"]);
+    fs::remove_all(dir);
+  }
+  for (std::size_t kill_after : {lines / 10, lines / 2}) {  // inside racing rounds of early and late generations
     const fs::path dir = fresh("race_kill_" + std::to_string(kill_after));
     const pid_t pid = ::fork();
     REQUIRE(pid >= 0);
@@ -212,7 +232,9 @@ TEST_CASE("racing campaigns killed at any moment resume to the uninterrupted led
     int status = 0;
     ::waitpid(pid, &status, 0);
     INFO("killed after " << kill_after << " ledger lines");
+    CHECK(WIFSIGNALED(status));  // killed, not finished
     const auto before = by_id(dir);
+    CHECK(before.size() < reference.size());
     REQUIRE(testing::run_cli({"resume", dir.string(), "--quiet"}).exit_code == 0);
     const auto resumed = by_id(dir);
     CHECK(resumed.size() == reference.size());

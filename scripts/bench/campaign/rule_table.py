@@ -69,25 +69,35 @@ def rule_shapes(n):
                                   text=True).stdout)
     shapes = []
     for k, s in enumerate(r["shapes"]):
-        shapes.append({"label": f"rule {k + 1}: ({n + 1})-cluster minus sphere {s['removed']}", "kind": "rule",
+        shapes.append({"label": f"rule: {n + 1}-cluster minus one ({s['contacts']} contacts)", "kind": "rule",
                        "angles": s["angles"], "contacts": s["contacts"], "aspect_ratio": s["aspect_ratio"]})
     return shapes, r
 
 
 def remeasure(shape, runs, key):
-    out = os.path.join(runs, "remeasure", key)
-    result_path = os.path.join(out, "result.json")
-    if os.path.exists(result_path):
-        r = load_json(result_path)
-        if r.get("status") == "ok" and len(r.get("runs", [])) >= SEEDS:
+    """The shape on packings SEED0 .. SEED0 + 7 of 300 clumps; a shape too long for a sample of
+    300 (granevo refuses samples narrower than 2 particle lengths) gets 450, then 600."""
+    for particles in (PARTICLES, 450, 600):
+        out = os.path.join(runs, "remeasure", f"{key}_N{particles}")
+        result_path = os.path.join(out, "result.json")
+        if os.path.exists(result_path):
+            r = load_json(result_path)
+            if len(r.get("runs", [])) >= SEEDS:
+                r["particles"] = particles
+                return r
+        angles = ",".join(repr(a) for a in shape["angles"])
+        cmd = [GRANEVO, "triaxial", "--fitness", "--particles", str(particles), "--seeds", str(SEEDS), "--seed",
+               str(SEED0), "--out", out, "--no-plot", "--timeout", "1800", f"--angles={angles}"]
+        log("re-measure " + key + ": " + " ".join(cmd[1:]))
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if os.path.exists(result_path):
+            r = load_json(result_path)
+            r["particles"] = particles
             return r
-    angles = ",".join(repr(a) for a in shape["angles"]) if shape["angles"] else ""
-    cmd = [GRANEVO, "triaxial", "--fitness", "--particles", str(PARTICLES), "--seeds", str(SEEDS), "--seed", str(SEED0),
-           "--out", out, "--no-plot", "--timeout", "1200"]
-    cmd += [f"--angles={angles}"] if angles else ["--shape", "sphere"]
-    log("re-measure " + key + ": " + " ".join(cmd[1:]))
-    subprocess.run(cmd, check=False, capture_output=True)
-    return load_json(result_path)
+        if "particle lengths wide" not in p.stderr:
+            return {"status": "failed", "message": p.stderr.strip()[-400:], "runs": [], "particles": particles}
+        log(f"  {key}: too long for {particles} clumps ({p.stderr.strip()[-120:]}); more clumps")
+    return {"status": "failed", "message": "too long even for 600 clumps", "runs": [], "particles": 600}
 
 
 def values_of(result):
@@ -165,8 +175,9 @@ def markdown(table):
                     se = math.hypot(r["stderr_MPa"], best["stderr_MPa"])
                     diff = f"{r['mean_MPa'] - best['mean_MPa']:+.1f} ({(r['mean_MPa'] - best['mean_MPa']) / se:+.1f} s.e.)"
             pic = f"![{r['key']}](figures/campaign/table/{r['key']}.png)"
-            lines.append(f"| {n} | {pic} {r['label']} | {r['source']} | {r['contacts']} | {r['aspect_ratio']:.2f} | "
-                         f"{val} | {diff} |")
+            clumps = "" if r.get("particles", PARTICLES) == PARTICLES else f" ({r['particles']} clumps: too long for 300)"
+            lines.append(f"| {n} | {pic} {r['label']} ([STL](figures/campaign/table/{r['key']}.stl)) | {r['source']} | "
+                         f"{r['contacts']} | {r['aspect_ratio']:.2f} | {val}{clumps} | {diff} |")
     lines.append("")
     lines.append("| campaign | commit | evaluations | simulations | core-hours (search + final stage) | final-stage winner | "
                  "P(winner better than runner-up) |")
@@ -251,7 +262,7 @@ def main():
                "contacts": d["contacts"], "aspect_ratio": d["aspect_ratio"], "values_MPa": [v / 1e6 for v in vals],
                "mean_MPa": mean / 1e6 if mean is not None else None, "stderr_MPa": se / 1e6 if se is not None else None,
                "core_seconds": sum(r.get("core_seconds", 0) for r in result.get("runs", [])), "seeds": [SEED0, SEED0 + SEEDS - 1],
-               "particles": PARTICLES}
+               "particles": result.get("particles", PARTICLES), "message": result.get("message", "")}
         table["by_n"].setdefault(str(n), []).append(row)
         write_stl(s["angles"], os.path.join(FIGURES, s["key"] + ".stl"))
         picture(s["angles"], os.path.join(FIGURES, s["key"] + ".png"), s["label"][:40])
