@@ -314,3 +314,75 @@ TEST_CASE("a snapping campaign evaluates multi-contact shapes whose blueprints r
   CHECK(snapped > 10);
   fs::remove_all(dir);
 }
+
+TEST_CASE("under mpirun a racing campaign with a final stage gives the serial result", "[mpi][campaign]") {
+  const fs::path base = fresh("race_mpi");
+  fs::create_directories(base);
+  json c = surrogate_config(150);
+  c["geometry"] = {{"snap_gap", 0.15}};
+  io::write_json(base / "c.json", c);
+  const auto mpi = testing::run_cli({"evolve", (base / "c.json").string(), "--out", (base / "mpi").string(), "--quiet"},
+                                    "mpirun --allow-run-as-root --oversubscribe -np 3 ");
+  INFO(mpi.err);
+  REQUIRE(mpi.exit_code == 0);
+  REQUIRE(testing::run_cli({"evolve", (base / "c.json").string(), "--out", (base / "serial").string(), "--quiet"})
+              .exit_code == 0);
+  const auto a = by_id(base / "mpi"), b = by_id(base / "serial");
+  CHECK(a.size() == b.size());
+  for (const auto& [id, r] : b) {
+    REQUIRE(a.count(id));
+    if (r["kind"] == "replicate") CHECK(a.at(id)["value"] == r["value"]);
+    if (r["kind"] == "evaluation") CHECK(a.at(id)["fitness"] == r["fitness"]);
+  }
+  const json fa = io::read_json(base / "mpi" / "final.json"), fb = io::read_json(base / "serial" / "final.json");
+  CHECK(fa["winner"]["angles"] == fb["winner"]["angles"]);
+  CHECK(fa["probability_winner_better_shrunk"] == fb["probability_winner_better_shrunk"]);
+  fs::remove_all(base);
+}
+
+TEST_CASE("a DEM campaign records every quantity of its runs: peak, dilatancy, packing fraction", "[dem][campaign]") {
+  // Two trimers of 100 clumps compressed to 4 % (the full protocol, chosen because the first
+  // objective needs the peak): ~5 core-s each.
+  const fs::path dir = fresh("dem_quantities");
+  const json c = {{"objectives", {"strongest", "loosest"}},
+                  {"n_spheres", 3},
+                  {"seed", 4},
+                  {"initial_angles", {0.0, 0.0, 1.6, 0.0}},
+                  {"optimizer", {{"variant", "rank-mu"}, {"lambda", 2}, {"sigma0", 0.05}}},
+                  {"budget", {{"max_evaluations", 2}}},
+                  {"triaxial", {{"particles", {{"count", 100}}}}},
+                  {"outputs", {{"plots", false}, {"shapes", false}}}};
+  const CampaignConfig config = CampaignConfig::from_json(c);
+  REQUIRE(config.triaxial["preset"] == "full");
+  (void)run_serial(Campaign::create(config, dir));
+  int evaluations = 0;
+  for (const auto& r : read_ledger(dir / "evaluations.jsonl")) {
+    if (r["kind"] == "replicate") {
+      INFO(r.dump());
+      REQUIRE(r["status"] == "ok");
+      const json& d = r["details"];
+      CHECK(d["youngs_modulus_Pa"].get<double>() == r["value"].get<double>());
+      CHECK(d["final_strain"].get<double>() > 0.035);  // the full test ran to 4 %
+      // Physical bands at 85 kPa confinement: a peak deviator of 0.2-5 x the confining stress,
+      // a packing fraction of a granular packing, a volumetric strain at the peak of a few %.
+      CHECK(d["peak_deviator_Pa"].get<double>() > 0.2 * 85e3);
+      CHECK(d["peak_deviator_Pa"].get<double>() < 5 * 85e3);
+      CHECK(d["packing_fraction"].get<double>() > 0.35);
+      CHECK(d["packing_fraction"].get<double>() < 0.75);
+      CHECK(std::abs(d["volumetric_strain_at_peak"].get<double>()) < 0.1);
+    }
+    if (r["kind"] != "evaluation") continue;
+    ++evaluations;
+    REQUIRE(r["status"] == "ok");
+    CHECK(r["quantity"].get<double>() == r["quantities"]["peak_deviator_Pa"]["mean"].get<double>());
+    CHECK(r["quantity2"].get<double>() == r["quantities"]["packing_fraction"]["mean"].get<double>());
+    CHECK(r["quantities"].contains("youngs_modulus_Pa"));
+    CHECK(r["quantities"].contains("volumetric_strain_at_peak"));
+    // fitness = 0.5 (-peak) / 1e5 + 0.5 phi / 0.5 (default scales).
+    const double expected = 0.5 * -r["quantity"].get<double>() / 1e5 + 0.5 * r["quantity2"].get<double>() / 0.5;
+    CHECK(r["fitness"].get<double>() == Approx(expected).epsilon(1e-12));
+  }
+  CHECK(evaluations == 2);
+  CHECK(io::read_text(dir / "report.md").find("## Pareto front") != std::string::npos);
+  fs::remove_all(dir);
+}
