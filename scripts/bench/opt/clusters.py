@@ -5,6 +5,8 @@ evaluations to relative error 1e-2 and 1e-10 and the success probability (1e-10)
 restarts (one run) and with IPOP and BIPOP restarts within a budget. Writes
 docs/figures/opt/s4.json and s4.png.
     /usr/bin/python3 scripts/bench/opt/clusters.py [--seeds 20] [--budget 2000000] [--n 3-12]
+The polish alone from random blueprints (no CMA-ES), for the hard cases (relax_starts.json):
+    /usr/bin/python3 scripts/bench/opt/clusters.py --relax-baseline
 The larger-budget BIPOP runs for the hard cases (a BIPOP run does not depend on its budget,
 so this extends the same runs), overlaid on s4.png when present:
     /usr/bin/python3 scripts/bench/opt/clusters.py --n 8-12 --strategies bipop --budget 10000000 --out s4_extended.json
@@ -143,8 +145,25 @@ def table(rows):
             print(f"| {n} | {2 * (n - 1)} | {succ} | {loose} | {tight} |")
 
 
+def relax_baseline(starts=100):
+    """The polish alone from random blueprints (no CMA-ES), for the hard cases: success per
+    start with and without the basin hopping. Writes docs/figures/opt/relax_starts.json."""
+    c.ensure_built()
+    rows = []
+    for obj, n in (("sum-dist", 8), ("sum-dist", 9), ("sum-dist", 10), ("sum-dist", 11), ("second-moment", 10)):
+        for hops in (0, 10):
+            r = c.granevo_json(["bench", "relax", "--objective", obj, "--n", n, "--starts", starts, "--hops", hops])
+            r.pop("runs", None)
+            rows.append(r)
+            print(f"{obj} n={n} hops {hops}: {r['success_per_start']:.2f} per start, "
+                  f"{r['evaluations_per_start']:.0f} evaluations per start", file=sys.stderr, flush=True)
+    c.save("relax_starts.json", {"starts": starts, "rows": rows})
+
+
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1] == "--table":
+    if len(sys.argv) > 1 and sys.argv[1] == "--relax-baseline":
+        relax_baseline()
+    elif len(sys.argv) > 1 and sys.argv[1] == "--table":
         table(c.load(sys.argv[2] if len(sys.argv) > 2 else "s4.json")["rows"])
     elif len(sys.argv) > 1 and sys.argv[1] == "--plot-only":
         name = sys.argv[2] if len(sys.argv) > 2 else "s4.json"
