@@ -13,7 +13,7 @@ using namespace granevo::geometry;
 
 namespace {
 
-Cluster random_cluster(int n, unsigned seed) {
+Blueprint random_blueprint(int n, unsigned seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> theta(0.0, M_PI), phi(-M_PI, M_PI);
   std::vector<double> a;
@@ -21,8 +21,10 @@ Cluster random_cluster(int n, unsigned seed) {
     a.push_back(theta(rng));
     a.push_back(phi(rng));
   }
-  return build_cluster(Blueprint::from_angles(a), 0.5);
+  return Blueprint::from_angles(a);
 }
+
+Cluster random_cluster(int n, unsigned seed) { return build_cluster(random_blueprint(n, seed), 0.5); }
 
 double min_distance(const Cluster& c) {
   double d = INFINITY;
@@ -123,14 +125,7 @@ TEST_CASE("snapped random clusters keep the deconstruction round trip", "[unit][
   int changed = 0;
   for (unsigned seed = 1; seed <= 300; ++seed) {
     const int n = 4 + static_cast<int>(seed % 5);
-    std::mt19937_64 rng(seed);
-    std::uniform_real_distribution<double> theta(0.0, M_PI), phi(-M_PI, M_PI);
-    std::vector<double> a;
-    for (int k = 1; k < n; ++k) {
-      a.push_back(theta(rng));
-      a.push_back(phi(rng));
-    }
-    const SnappedBlueprint s = snap_blueprint(Blueprint::from_angles(a), 0.5, 0.2);
+    const SnappedBlueprint s = snap_blueprint(random_blueprint(n, seed), 0.5, 0.2);
     INFO("seed " << seed);
     CHECK(s.contacts_after >= s.contacts_before);
     CHECK(min_distance(s.cluster) >= 1.0 - 1e-12);

@@ -136,6 +136,38 @@ json mean_and_stderr(const std::vector<double>& v) {
           {"n", s.n}};
 }
 
+/// The replicates' values that count: each one's fitness (before the bound) and its
+/// objectives' quantities, for the replicates that gave all of them, in replicate order.
+struct ObjectiveValues {
+  std::vector<double> fitness;
+  std::vector<std::vector<double>> quantities;  ///< per objective
+};
+
+ObjectiveValues objective_values(const CampaignConfig& config, const std::vector<Objective>& objectives,
+                                 const std::vector<json>& replicates, const std::vector<double>& shape) {
+  ObjectiveValues v;
+  v.quantities.resize(objectives.size());
+  for (const auto& r : replicates) {
+    const auto f = replicate_fitness(config, objectives, r, shape);
+    if (!f) continue;  // failed, or missing one of the quantities
+    v.fitness.push_back(*f);
+    for (std::size_t k = 0; k < objectives.size(); ++k)
+      v.quantities[k].push_back(*replicate_quantity(objectives[k], r, shape[k]));
+  }
+  return v;
+}
+
+/// quantity, quantity_stderr, quantity<suffix> (and quantity2... in two-objective mode).
+void put_quantities(json& j, const ObjectiveValues& v, const std::string& suffix) {
+  for (std::size_t k = 0; k < v.quantities.size(); ++k) {
+    const json m = mean_and_stderr(v.quantities[k]);
+    const std::string key = k == 0 ? "quantity" : "quantity2";
+    j[key] = m["mean"];
+    j[key + "_stderr"] = m["stderr"];
+    j[key + suffix] = v.quantities[k];
+  }
+}
+
 /// Aggregates a candidate's replicates into its ledger record. `x` is the candidate as the
 /// optimiser asked for it, `evaluated` the blueprint that was run (snapped or the same).
 json finalize_candidate(const CampaignConfig& config, long generation, int candidate, const Eigen::VectorXd& x,
@@ -189,17 +221,9 @@ json finalize_candidate(const CampaignConfig& config, long generation, int candi
       }
       if (!v.empty()) quantities[name] = mean_and_stderr(v);
     }
-  std::vector<std::vector<double>> per_objective(objectives.size());
-  std::vector<double> fitness_values;
-  for (const auto& r : replicates) {
-    const auto f = replicate_fitness(config, objectives, r, shape);
-    if (!f) continue;  // failed, or missing one of the quantities
-    fitness_values.push_back(*f);
-    for (std::size_t k = 0; k < objectives.size(); ++k)
-      per_objective[k].push_back(*replicate_quantity(objectives[k], r, shape[k]));
-  }
+  const ObjectiveValues v = objective_values(config, objectives, replicates, shape);
   record["quantities"] = quantities;
-  if (fitness_values.empty()) {
+  if (v.fitness.empty()) {
     record["status"] = "failed";
     record["message"] = messages.empty() ? std::string("no replicate gave the objective's quantity") : messages.front();
     record["quantity"] = nullptr;
@@ -210,15 +234,9 @@ json finalize_candidate(const CampaignConfig& config, long generation, int candi
   }
   record["status"] = "ok";
   record["message"] = messages.empty() ? "" : std::to_string(messages.size()) + " replicate(s) failed: " + messages.front();
-  for (std::size_t k = 0; k < objectives.size(); ++k) {
-    const json m = mean_and_stderr(per_objective[k]);
-    const std::string key = k == 0 ? "quantity" : "quantity2";
-    record[key] = m["mean"];
-    record[key + "_stderr"] = m["stderr"];
-    record[key + "_replicates"] = per_objective[k];
-  }
-  record["fitness_replicates"] = fitness_values;
-  const double mean = opt::replicate_stats(fitness_values).mean;
+  put_quantities(record, v, "_replicates");
+  record["fitness_replicates"] = v.fitness;
+  const double mean = opt::replicate_stats(v.fitness).mean;
   record["fitness"] = geometry::apply_periodic_bound(mean, record["periodic_bound_factor"].get<double>());
   return record;
 }
@@ -662,9 +680,7 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
         int counted = 0;
         for (int c = 0; c < n_candidates; ++c) {
           const auto unit = geometry::build_cluster(geometry::Blueprint::from_angles(evaluated[c]), 0.5);
-          const auto shape = shape_values(objectives, unit);
-          for (const auto& r : finished[c])
-            if (const auto f = replicate_fitness(config_, objectives, r, shape)) values[c].push_back(*f);
+          values[c] = objective_values(config_, objectives, finished[c], shape_values(objectives, unit)).fitness;
           if (!values[c].empty()) {
             typical += std::abs(values[c].front());
             ++counted;
@@ -764,17 +780,10 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
     for (int k = 0; k < static_cast<int>(finalists.size()); ++k) {
       const auto unit = geometry::build_cluster(geometry::Blueprint::from_angles(finalists[k].angles), 0.5);
       const auto shape = shape_values(objectives, unit);
-      std::vector<std::vector<double>> q(objectives.size());
-      json quantities = json::object();
+      const ObjectiveValues v = objective_values(config_, objectives, finished[k], shape);
+      values[k] = v.fitness;
       double core = 0;
-      for (const auto& r : finished[k]) {
-        core += r.value("core_seconds", 0.0);
-        if (const auto f = replicate_fitness(config_, objectives, r, shape)) {
-          values[k].push_back(*f);
-          for (std::size_t o = 0; o < objectives.size(); ++o)
-            q[o].push_back(*replicate_quantity(objectives[o], r, shape[o]));
-        }
-      }
+      for (const auto& r : finished[k]) core += r.value("core_seconds", 0.0);
       final_core_seconds += core;
       json entry = {{"label", finalists[k].label},
                     {"angles", finalists[k].angles},
@@ -785,13 +794,7 @@ CampaignSummary Campaign::run(BatchEvaluator& evaluator, const Fitness& fitness,
                     {"replicates", finished[k].size()},
                     {"core_seconds", core},
                     {"fitness_values", values[k]}};
-      for (std::size_t o = 0; o < objectives.size(); ++o) {
-        const json m = mean_and_stderr(q[o]);
-        const std::string key = o == 0 ? "quantity" : "quantity2";
-        entry[key] = m["mean"];
-        entry[key + "_stderr"] = m["stderr"];
-        entry[key + "_values"] = q[o];
-      }
+      put_quantities(entry, v, "_values");
       list.push_back(entry);
     }
     const opt::FinalRanking ranking = opt::rank_final(values);
