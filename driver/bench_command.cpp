@@ -466,7 +466,8 @@ void run_clusters(const ClustersArgs& a) {
                     {"best_angles", std::vector<double>(best_angles.data(), best_angles.data() + best_angles.size())},
                     {"runs", runs}};
   print(out, a.json, [&] {
-    std::cout << a.objective << " n=" << a.n << " restarts " << a.restarts << ": success " << successes << "/" << a.seeds
+    std::cout << a.objective << " n=" << a.n << " restarts " << a.restarts << ", polish " << a.polish << ": success "
+              << successes << "/" << a.seeds
               << ", median evaluations to target " << out["median_evaluations"].dump() << ", to 1e-2 "
               << out["median_evaluations_to_1e-2"].dump() << ", best value " << best_text.str() << " (reference "
               << std::setprecision(12) << c.reference.value << ")\n";
@@ -874,8 +875,9 @@ void add_bench_command(CLI::App& app) {
   cl->add_option("--start-angles", ca->start_angles,
                  "Start every seed from this blueprint (theta1,phi1,...) instead of a random one (polishing)");
   cl->add_option("--polish", ca->polish,
-                 "relax (default): relax each CMA-ES run's best cluster in Cartesian space into contact and "
-                 "deconstruct it back into a blueprint (its evaluations count); none: CMA-ES alone");
+                 "relax (default): polish each CMA-ES run's first-generation best and final best in Cartesian space "
+                 "(relax into contact, basin hopping), deconstructed back into a blueprint (its evaluations count); "
+                 "none: CMA-ES alone");
   cl->add_option("--polish-hops", ca->polish_hops, "Basin-hopping moves per polish (default 10; 0: the two descents only)");
   cl->add_flag("--json", ca->json, "Print JSON: success_probability, median_evaluations, best_value, runs");
   cl->callback([ca] { run_clusters(*ca); });
