@@ -50,6 +50,13 @@ namespace granevo::seeds {
   return 10007 + h % 2000000000ULL;
 }
 
+/// The packing seed of replicate `replicate` of a campaign's final stage: fresh packings,
+/// never used by the search (a stream of their own). In [10007, 2e9 + 10007).
+[[nodiscard]] constexpr std::uint64_t campaign_final(std::uint64_t campaign_seed, int replicate) {
+  return 10007 + splitmix64(splitmix64(campaign_seed * 1000003ULL + 0xF1A1ULL) ^ static_cast<std::uint64_t>(replicate)) %
+                     2000000000ULL;
+}
+
 /// A replicate seed mixed with a shape's hash (replicates without common random numbers).
 [[nodiscard]] constexpr std::uint64_t for_shape(std::uint64_t seed, std::uint64_t shape_hash) {
   return splitmix64(seed ^ shape_hash);

@@ -5,6 +5,8 @@ evaluations to relative error 1e-2 and 1e-10 and the success probability (1e-10)
 restarts (one run) and with IPOP and BIPOP restarts within a budget. Writes
 docs/figures/opt/s4.json and s4.png.
     /usr/bin/python3 scripts/bench/opt/clusters.py [--seeds 20] [--budget 2000000] [--n 3-12]
+The polish alone from random blueprints (no CMA-ES), for the hard cases (relax_starts.json):
+    /usr/bin/python3 scripts/bench/opt/clusters.py --relax-baseline
 The larger-budget BIPOP runs for the hard cases (a BIPOP run does not depend on its budget,
 so this extends the same runs), overlaid on s4.png when present:
     /usr/bin/python3 scripts/bench/opt/clusters.py --n 8-12 --strategies bipop --budget 10000000 --out s4_extended.json
@@ -29,6 +31,8 @@ def main():
     ap.add_argument("--lambda-factor", type=float, default=2.0,
                     help="population growth per restart; 1 = independent restarts at the default lambda")
     ap.add_argument("--objectives", default=",".join(OBJECTIVES))
+    ap.add_argument("--polish", default="relax", help="relax (bench clusters' default) or none")
+    ap.add_argument("--polish-hops", type=int, default=10)
     ap.add_argument("--out", default="s4.json")
     args = ap.parse_args()
     lo, hi = (int(v) for v in args.n.split("-"))
@@ -39,13 +43,13 @@ def main():
             for strategy in args.strategies.split(","):
                 r = c.granevo_json(["bench", "clusters", "--objective", obj, "--n", n, "--seeds", args.seeds,
                                     "--restarts", strategy, "--budget", args.budget, "--lambda-factor",
-                                    args.lambda_factor])
+                                    args.lambda_factor, "--polish", args.polish, "--polish-hops", args.polish_hops])
                 r.pop("best_angles", None)
                 rows.append(r)
                 print(f"{obj} n={n} {strategy}: success {r['success_probability']:.2f}, median evaluations "
                       f"{r['median_evaluations']} (1e-2: {r['median_evaluations_to_1e-2']})", file=sys.stderr, flush=True)
                 c.save(args.out, {"seeds": args.seeds, "budget": args.budget, "lambda_factor": args.lambda_factor,
-                                  "rows": rows})
+                                  "polish": args.polish, "polish_hops": args.polish_hops, "rows": rows})
     plot(rows, args.out.replace(".json", ".png"))
 
 
@@ -88,9 +92,29 @@ def plot(rows, name="s4.png"):
                 row_ax[1].plot([r["dimension"] for r in sub], [r["success_probability"] for r in sub], "^:",
                                color="#2ca02c", label=f"BIPOP, budget {ext['budget']:.0e}")
                 row_ax[1].legend(fontsize=8)
+    polished = os.path.join(c.RESULTS, "s4_polish.json")
+    if name == "s4.png" and os.path.exists(polished):
+        pol = c.load("s4_polish.json")
+        for row_ax, obj in zip(axes, OBJECTIVES):
+            for strategy, style in (("bipop", "D-"), ("none", "x-")):
+                sub = sorted((r for r in pol["rows"] if r["objective"] == obj and r["restarts"] == strategy),
+                             key=lambda r: r["n"])
+                if not sub:
+                    continue
+                label = ("BIPOP" if strategy == "bipop" else "one run") + f" + polish, budget {pol['budget']:.0e}"
+                row_ax[1].plot([r["dimension"] for r in sub], [r["success_probability"] for r in sub], style,
+                               color="k" if strategy == "bipop" else "0.5", label=label, lw=2 if strategy == "bipop" else 1)
+                row_ax[0].plot([r["dimension"] for r in sub if r["median_evaluations"]],
+                               [r["median_evaluations"] for r in sub if r["median_evaluations"]], style,
+                               color="k" if strategy == "bipop" else "0.5", label=label + ": to 1e-10")
+            row_ax[1].legend(fontsize=7)
+            row_ax[0].legend(fontsize=6)
     budget = rows[0]["budget"] if rows else 0
-    fig.suptitle(f"SI Fig S4 reproduced: random blueprints, {rows[0]['seeds'] if rows else 0} seeds, "
-                 f"budget {budget:.0e} evaluations per seed with restarts", fontsize=10)
+    title = (f"SI Fig S4 reproduced: random blueprints, {rows[0]['seeds'] if rows else 0} seeds, "
+             f"budget {budget:.0e} evaluations per seed with restarts")
+    if name == "s4.png" and os.path.exists(polished):
+        title += " (CMA-ES alone); with the Cartesian polish (black, grey) the default budget 1e6"
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     c.save_figure(fig, name)
 
@@ -121,8 +145,25 @@ def table(rows):
             print(f"| {n} | {2 * (n - 1)} | {succ} | {loose} | {tight} |")
 
 
+def relax_baseline(starts=100):
+    """The polish alone from random blueprints (no CMA-ES), for the hard cases: success per
+    start with and without the basin hopping. Writes docs/figures/opt/relax_starts.json."""
+    c.ensure_built()
+    rows = []
+    for obj, n in (("sum-dist", 8), ("sum-dist", 9), ("sum-dist", 10), ("sum-dist", 11), ("second-moment", 10)):
+        for hops in (0, 10):
+            r = c.granevo_json(["bench", "relax", "--objective", obj, "--n", n, "--starts", starts, "--hops", hops])
+            r.pop("runs", None)
+            rows.append(r)
+            print(f"{obj} n={n} hops {hops}: {r['success_per_start']:.2f} per start, "
+                  f"{r['evaluations_per_start']:.0f} evaluations per start", file=sys.stderr, flush=True)
+    c.save("relax_starts.json", {"starts": starts, "rows": rows})
+
+
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1] == "--table":
+    if len(sys.argv) > 1 and sys.argv[1] == "--relax-baseline":
+        relax_baseline()
+    elif len(sys.argv) > 1 and sys.argv[1] == "--table":
         table(c.load(sys.argv[2] if len(sys.argv) > 2 else "s4.json")["rows"])
     elif len(sys.argv) > 1 and sys.argv[1] == "--plot-only":
         name = sys.argv[2] if len(sys.argv) > 2 else "s4.json"
