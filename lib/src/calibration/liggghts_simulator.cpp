@@ -186,6 +186,8 @@ std::string LiggghtsSimulator::check(const Experiment& experiment, const ModelSp
     return e.what();
   }
   return "";
+}
+
 std::vector<ReplicateReplacement> LiggghtsSimulator::replacements() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return replacements_;

@@ -83,9 +83,13 @@ const std::vector<std::string>& dem_quantities() {
 
 /// An objective's quantity in one finished replicate (nullopt if it did not give one). Shape
 /// quantities are the same for every replicate and come from `shape_value`.
-std::optional<double> replicate_quantity(const Objective& o, const json& rep, double shape_value) {
+std::optional<double> replicate_quantity(const Objective& o, const json& rep, double shape_value, bool alone = false) {
   if (rep["status"] != "ok") return std::nullopt;
-  if (o.from_shape()) return shape_value;  // the geometric fitness computes the same number from the same blueprint
+  // A shape quantity next to a measured one (two objectives): computed from the blueprint, as
+  // the geometric fitness would. Alone, the objective is the value the fitness returned (a
+  // user's fitness through the library may compute anything).
+  if (o.from_shape() && !(alone && rep["value"].is_number())) return shape_value;
+  if (o.from_shape()) return rep["value"].get<double>();
   if (o.surrogate || o.quantity == "youngs_modulus_Pa") return rep["value"].get<double>();
   const json& d = rep.value("details", json::object());
   if (d.contains(o.quantity) && d[o.quantity].is_number() && std::isfinite(d[o.quantity].get<double>()))
@@ -99,7 +103,7 @@ std::optional<double> replicate_fitness(const CampaignConfig& config, const std:
                                         const json& rep, const std::vector<double>& shape_values) {
   std::vector<double> q;
   for (std::size_t k = 0; k < objectives.size(); ++k) {
-    const auto v = replicate_quantity(objectives[k], rep, shape_values[k]);
+    const auto v = replicate_quantity(objectives[k], rep, shape_values[k], objectives.size() == 1);
     if (!v) return std::nullopt;
     q.push_back(objectives[k].maximise ? -*v : *v);
   }
@@ -147,7 +151,7 @@ ObjectiveValues objective_values(const CampaignConfig& config, const std::vector
     if (!f) continue;  // failed, or missing one of the quantities
     v.fitness.push_back(*f);
     for (std::size_t k = 0; k < objectives.size(); ++k)
-      v.quantities[k].push_back(*replicate_quantity(objectives[k], r, shape[k]));
+      v.quantities[k].push_back(*replicate_quantity(objectives[k], r, shape[k], objectives.size() == 1));
   }
   return v;
 }
