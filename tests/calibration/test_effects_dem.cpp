@@ -252,7 +252,10 @@ TEST_CASE("effects on the engine: elastic-plastic contacts stiffen an unload-rel
   x.curve.axial_strain = {0.0, 0.004};
   x.curve.axial_stress_Pa = {40e3, 40e3};
   ModelSpec cycle = fast_base();
-  cycle.protocol["loading"] = {{"unload_reload", {{"enabled", true}, {"at_strain", 0.003}, {"amplitude", 0.0005}}}};
+  // At the sample's own strain rate (rate_rule strain-rate): under the platen-speed rule this
+  // 64-clump sample compresses ~3x faster and with k2 = 4 k1 its platens disagree by 17 %.
+  cycle.protocol["loading"] = {{"rate_rule", "strain-rate"},
+                               {"unload_reload", {{"enabled", true}, {"at_strain", 0.003}, {"amplitude", 0.0005}}}};
   const dem::Particle particle = LiggghtsSimulator::particle_for(x);
   double base = 0, plastic = 0, core = 0;
   for (std::uint64_t seed : {1, 2}) {

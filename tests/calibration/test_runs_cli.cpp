@@ -35,7 +35,10 @@ json physics(json j, const std::string& folder) {
   if (j.is_object()) {
     json out = json::object();
     for (auto& [k, v] : j.items())
-      if (k.find("core_seconds") == std::string::npos && k.find("core_hours") == std::string::npos) out[k] = physics(v, folder);
+      // Costs and the plan's wall times (which depend on the ranks: serial vs mpirun) are not physics.
+      if (k.find("core_seconds") == std::string::npos && k.find("core_hours") == std::string::npos &&
+          k.find("wall_hours") == std::string::npos && k.find("wall_seconds") == std::string::npos)
+        out[k] = physics(v, folder);
     return out;
   }
   if (j.is_array())

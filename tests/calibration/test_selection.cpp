@@ -224,3 +224,57 @@ TEST_CASE("per-experiment outcomes and coverage", "[unit][calibration]") {
   CHECK(c.min_small_strain_points == 3);
   CHECK_FALSE(c.volumetric_all);
 }
+
+TEST_CASE("sample preparation comes before physics in the verdict", "[unit][calibration]") {
+  // A winner that would be resolved on its misfit alone ...
+  const auto with_packing = [](FitSummary f, double phi) {
+    for (auto& e : f.experiments) e.packing = {4, phi, 0.004}, e.packing_sd = 0.004;
+    return f;
+  };
+  const FitSummary base = with_packing(fit(400.0, 300.0), 0.600);
+  CandidateFit good = candidate("rolling", 1, 320.0, 40.0, {"peak_stress"});
+  for (auto& e : good.after.experiments) e.chi2 = 5.0;
+  const CandidateFit other = candidate("hertz", 1, 380.0, 250.0);
+
+  SECTION("the winner leaves the packing where it was: resolved, and phi is recommended when unmeasured") {
+    good.after = with_packing(good.after, 0.601);
+    const Selection s = select_effect(base, {other, good}, rich_coverage());
+    CHECK(s.verdict.kind == "resolved");
+    bool asks_phi = false;
+    for (const auto& r : s.verdict.recommendations) asks_phi = asks_phi || r.measurement.find("initial packing fraction") != std::string::npos;
+    CHECK(asks_phi);
+    DataCoverage measured = rich_coverage();
+    measured.n_packing_measured = 8;
+    const Selection m = select_effect(base, {other, good}, measured);
+    CHECK(m.verdict.kind == "resolved");
+    for (const auto& r : m.verdict.recommendations) CHECK(r.measurement.find("initial packing fraction") == std::string::npos);
+  }
+  SECTION("the winner moves the packing and phi is not measured: not resolved, measure phi") {
+    good.after = with_packing(good.after, 0.570);  // 0.03 = 10 standard errors
+    const Selection s = select_effect(base, {other, good}, rich_coverage());
+    CHECK_FALSE(s.verdict.resolved);
+    CHECK(s.verdict.kind == "ambiguous");
+    CHECK(s.verdict.statement.find("changes the initial packing fraction") != std::string::npos);
+    REQUIRE(!s.verdict.recommendations.empty());
+    CHECK(s.verdict.recommendations.front().measurement.find("initial packing fraction") != std::string::npos);
+    CHECK(s.ranking.front().packing_shift == Approx(-0.03));
+    // The same winner on a dataset that measures phi everywhere (and matches it): resolved.
+    DataCoverage measured = rich_coverage();
+    measured.n_packing_measured = 8;
+    CHECK(select_effect(base, {other, good}, measured).verdict.kind == "resolved");
+  }
+  SECTION("the base model's packings do not start where the samples did: match the preparation first") {
+    FitSummary wrong = base;
+    wrong.preparation.n_measured = 8;
+    wrong.preparation.n_differ = 8;
+    wrong.preparation.differs = true;
+    wrong.preparation.statement = "the sample preparation differs: measured phi 0.57, simulated 0.60";
+    good.after = with_packing(good.after, 0.6);
+    DataCoverage measured = rich_coverage();
+    measured.n_packing_measured = 8;
+    const Selection s = select_effect(wrong, {other, good}, measured);
+    CHECK_FALSE(s.verdict.resolved);
+    CHECK(s.verdict.kind == "preparation_differs");
+    CHECK(s.verdict.statement.find("--match-packing") != std::string::npos);
+  }
+}

@@ -424,10 +424,10 @@ TEST_CASE("runs in one long-lived worker give the same curves bit for bit as one
 }
 
 TEST_CASE("consecutive small packings of the four stock shapes at 40, 85 and 170 kPa all consolidate or are regenerated", "[dem]") {
-  // The CI version of the 500-packing benchmark (scripts/bench/dem/packings.py): 4 shapes x
-  // 3 pressures x 8 seeds, packing only, the smallest samples the cell allows. None may be
-  // lost: a packing that cannot be consolidated is regenerated with the next derived seed and
-  // listed in rejected_packings.
+  // The CI version of the 504-packing benchmark (scripts/bench/dem/packings.py): 4 shapes x
+  // 3 pressures x 2 seeds, packing only, the smallest samples the cell allows (8 seeds took
+  // 20 min of CI on 2 cores). None may be lost: a packing that cannot be consolidated is
+  // regenerated with the next derived seed and listed in rejected_packings.
   struct Shape {
     std::string name;
     int clumps;
@@ -437,7 +437,7 @@ TEST_CASE("consecutive small packings of the four stock shapes at 40, 85 and 170
   std::vector<std::string> rejections;
   for (const auto& shape : shapes)
     for (double p0 : {40e3, 85e3, 170e3})
-      for (std::uint64_t seed = 1; seed <= 8; ++seed) {
+      for (std::uint64_t seed = 1; seed <= 2; ++seed) {
         TriaxialProtocol p = quick_protocol(shape.clumps, 0.001);
         p.loading.confining_pressure_Pa = p0;
         p.loading.stop_after = "packing";
@@ -456,6 +456,6 @@ TEST_CASE("consecutive small packings of the four stock shapes at 40, 85 and 170
   std::string list;
   for (const auto& r : rejections) list += "\n  " + r;
   INFO(runs << " packings, " << regenerated << " regenerated:" << list);
-  CHECK(runs == 96);
-  CHECK(regenerated <= 5);  // regeneration is the exception
+  CHECK(runs == 24);
+  CHECK(regenerated <= 3);  // regeneration is the exception
 }

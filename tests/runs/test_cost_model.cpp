@@ -1,6 +1,8 @@
 // The cost model of triaxial runs (unit: no engine run).
 #include <catch2/catch.hpp>
 
+#include "granevo/dem/deck.hpp"
+
 #include "granevo/runs/cost_model.hpp"
 #include "granevo/runs/triaxial_job.hpp"
 
@@ -41,14 +43,25 @@ TEST_CASE("the cost of a run is spheres x steps x the cost per sphere-step plus 
   const double dt = p.timestep();
   CHECK(s.grow == p.packing.growth_steps);
   CHECK(s.consolidate == Approx(CostModel::kPriorConsolidationTime_s / dt));
-  CHECK(s.shear == Approx((0.04 + 0.5 * p.loading.ramp_strain) / dt));
+  // Compression: the strain travelled at the platen speed of the rate rule over the expected
+  // consolidated height (platen-speed rule: the same speed for every sample size).
+  const double h0 = dem::design_cell(p, tri).final_height_m;
+  CHECK(s.shear == Approx((0.04 + 0.5 * p.loading.ramp_strain) / (p.platen_speed_m_per_s(h0) / h0 * dt)));
+  dem::TriaxialProtocol own = p;
+  own.loading.rate_rule = dem::RateRule::StrainRate;
+  CHECK(model.steps(tri, own).shear == Approx((0.04 + 0.5 * p.loading.ramp_strain) / (p.loading.strain_rate_per_s * dt)));
+  dem::TriaxialProtocol packing_only = p;
+  packing_only.loading.stop_after = "packing";
+  CHECK(model.steps(tri, packing_only).shear == 0.0);
   const CostPrediction one = model.predict(tri, p);
   CHECK(one.core_seconds == Approx(0.5 + 0.3e-6 * 600 * s.total()));
   CHECK(one.wall_seconds == one.core_seconds);
-  // Twice the clumps: twice the variable part; a quarter of the strain: less shear.
+  // Twice the clumps: twice the spheres per step (and a taller sample: more compression
+  // steps at the same platen speed); a quarter of the strain: less shear.
   dem::TriaxialProtocol q = p;
   q.particles.count = 400;
-  CHECK(model.predict(tri, q).core_seconds - 0.5 == Approx(2 * (one.core_seconds - 0.5)));
+  CHECK(model.predict(tri, q).core_seconds - 0.5 == Approx(0.3e-6 * 1200 * model.steps(tri, q).total()));
+  CHECK(model.steps(tri, q).shear > s.shear);
   q = p;
   q.loading.final_strain = 0.01;
   CHECK(model.predict(tri, q).core_seconds < one.core_seconds);

@@ -141,7 +141,8 @@ FitSummary summarize(const DatasetComparison& c) {
   double vol = 0.0, mod = 0.0, mod_noise = 0.0;
   int n_vol = 0, n_mod = 0, n_mod_noise = 0;
   for (const auto& e : c.experiments) {
-    f.experiments.push_back({e.id, e.misfit.chi2, e.misfit.n_bins, e.stress_rmse_rel});
+    f.experiments.push_back({e.id, e.misfit.chi2, e.misfit.n_bins, e.stress_rmse_rel, e.packing.simulated,
+                             e.packing.pooled_sd.value_or(e.packing.simulated.sd)});
     f.n_replicates = std::min(f.n_replicates, e.n_replicates);
     if (e.volumetric_rmse) vol += *e.volumetric_rmse * *e.volumetric_rmse, ++n_vol;
     if (e.modulus.rel_error && std::isfinite(*e.modulus.rel_error)) mod += *e.modulus.rel_error * *e.modulus.rel_error, ++n_mod;
@@ -151,6 +152,7 @@ FitSummary summarize(const DatasetComparison& c) {
   if (n_vol > 0) f.volumetric_rmse = std::sqrt(vol / n_vol);
   if (n_mod > 0) f.modulus_rmse_rel = std::sqrt(mod / n_mod);
   if (n_mod_noise > 0) f.modulus_noise_rel = std::sqrt(mod_noise / n_mod_noise);
+  f.preparation = c.preparation;
   return f;
 }
 
@@ -170,6 +172,8 @@ DataCoverage coverage(const Dataset& dataset, const SelectionOptions& options) {
     const auto n = std::count_if(e.curve.axial_strain.begin(), e.curve.axial_strain.end(),
                                  [&](double s) { return s <= options.small_strain_upper; });
     c.min_small_strain_points = std::min(c.min_small_strain_points, static_cast<int>(n));
+    c.unload_reload = c.unload_reload || !e.curve.cycles.empty();
+    if (e.initial_density) ++c.n_packing_measured;
   }
   c.n_pressures = static_cast<int>(pressures.size());
   c.pressure_ratio = *pressures.rbegin() / *pressures.begin();
@@ -299,6 +303,14 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
         if (x.p_after < o.fit_alpha) r.leaves.push_back(x.id);
       }
       r.remaining_failures = c.remaining_failures;
+      for (const auto& b : baseline.experiments)
+        for (const auto& a : c.after.experiments) {
+          if (a.id != b.id || a.packing.n == 0 || b.packing.n == 0) continue;
+          const double shift = a.packing.mean - b.packing.mean;
+          const double se = std::sqrt(a.packing_sd * a.packing_sd / a.packing.n + b.packing_sd * b.packing_sd / b.packing.n);
+          const double z = se > 0.0 ? shift / se : (shift != 0.0 ? kInf : 0.0);
+          if (std::fabs(z) > std::fabs(r.packing_shift_z)) r.packing_shift_z = z, r.packing_shift = shift, r.packing_shift_experiment = a.id;
+        }
       r.lowers_stress_error = c.after.stress_rmse_rel < baseline.stress_rmse_rel;
       r.raises_stress_error =
           c.after.stress_rmse_rel > baseline.stress_rmse_rel * (1.0 + o.stress_tolerance_rel) + o.stress_tolerance_abs;
@@ -450,6 +462,40 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
                                         best.gain_from + ".";
   };
 
+  // Sample preparation before physics. (a) Where the dataset measures the initial packing
+  // fraction and the base model's packings do not start there, every candidate is judged
+  // against a wrongly prepared sample: nothing is resolved until the preparation is matched.
+  const bool phi_unmeasured = cov.n_packing_measured < cov.n_experiments;
+  if (baseline.preparation.differs && strong) {
+    v.kind = "preparation_differs";
+    v.statement = "No effect is resolved: " + baseline.preparation.statement +
+                  ". The candidates were judged on packings that do not start where the samples did, so their gains "
+                  "(best: " + name + ", " + criterion_name(o.criterion) + " gain " + fmt("%.3g", best.delta_criterion) +
+                  ") may stand for the preparation. Match the preparation first (compare/diagnose --match-packing, or "
+                  "model.preparation.target_packing_fraction = \"measured\"), then diagnose again.";
+    add_unique(v.recommendations, {"a model prepared to the measured initial packing fraction",
+                                   "the simulated packings differ from the measured ones beyond noise (--match-packing)"});
+    return s;
+  }
+  // (b) Where it does not measure phi, a winner that also moves the packing cannot be told
+  // from another sample preparation.
+  const bool moves_packing = std::fabs(best.packing_shift_z) >= o.packing_shift_z;
+  if (phi_unmeasured && moves_packing && strong && clear && honest) {
+    v.kind = "ambiguous";
+    v.statement = "No effect is resolved: " + name + " improves the " + criterion_name(o.criterion) + " by " +
+                  fmt("%.3g", best.delta_criterion) + discrepancy_words + ", but it also changes the initial packing " +
+                  "fraction (by " + fmt("%+.3g", best.packing_shift) + " in " + best.packing_shift_experiment + ", " +
+                  fmt("%.1f", std::fabs(best.packing_shift_z)) + " standard errors), which " +
+                  (cov.n_packing_measured == 0 ? std::string("the dataset does not measure")
+                                               : "the dataset measures for only " + std::to_string(cov.n_packing_measured) +
+                                                     " of " + std::to_string(cov.n_experiments) + " experiments") +
+                  ": another sample preparation would explain the misfit as well; " + errors_words() + ".";
+    add_unique(v.recommendations, {"initial packing fraction (density at the start of shear) of every sample",
+                                   name + " moves the simulated initial packing fraction; without the measured one a "
+                                          "preparation difference cannot be ruled out"});
+    return s;
+  }
+
   if (strong && clear && honest && fixes_some && best.leaves.empty() && best.remaining_failures.empty()) {
     v.resolved = true;
     v.effect = best.effects.size() > 1 ? join(best.effects, "+") : best.effect;
@@ -464,6 +510,10 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
                   "; " + errors_words() + ". It fixes " +
                   (best.fixes.empty() ? std::string("no experiment outright (none was beyond noise)") : join(best.fixes)) +
                   "; every experiment is within noise after it.";
+    if (phi_unmeasured)
+      add_unique(v.recommendations, {"initial packing fraction (density at the start of shear) of every sample",
+                                     "it would show whether the samples were prepared as the model assumes (the "
+                                     "packing_friction candidate stands for preparation; docs/calibration.md, section 5a)"});
     return s;
   }
 
@@ -593,6 +643,8 @@ json to_json(const Selection& s) {
                        {"raises_stress_error", r.raises_stress_error},
                        {"raises_modulus_error", r.raises_modulus_error},
                        {"remaining_failures", r.remaining_failures},
+                       {"packing_shift", {{"experiment", r.packing_shift_experiment}, {"shift", r.packing_shift},
+                                          {"z", std::isfinite(r.packing_shift_z) ? json(r.packing_shift_z) : json(nullptr)}}},
                        {"message", r.message},
                        {"error_before", r.error_before},
                        {"error_after", finite_or_null(r.error_after)},

@@ -150,15 +150,28 @@ struct Staged {
   std::vector<ModelEvaluation> evaluate(const Dataset& dataset, const std::vector<ModelSpec>& models,
                                         const EvaluationOptions& options, const std::string& stage_name,
                                         const std::vector<std::string>& labels) {
+    // Every model of the stage in one batch (evaluate_models: one simulate_batch call keeps
+    // every thread or MPI rank busy across candidates); a batch the simulator refuses as a
+    // whole falls back to one model at a time.
+    std::vector<ModelEvaluation> all;
+    try {
+      all = evaluate_models(sim, dataset, models, options);
+    } catch (const std::exception&) {
+      all.clear();
+      for (const auto& m : models) {
+        ModelEvaluation ev;
+        try {
+          ev = evaluate_model(sim, dataset, m, options);
+        } catch (const std::exception& e) {
+          ev.ok = false;
+          ev.message = e.what();
+        }
+        all.push_back(std::move(ev));
+      }
+    }
     std::vector<ModelEvaluation> out;
     for (std::size_t i = 0; i < models.size(); ++i) {
-      ModelEvaluation ev;
-      try {
-        ev = evaluate_model(sim, dataset, models[i], options);
-      } catch (const std::exception& e) {
-        ev.ok = false;
-        ev.message = e.what();
-      }
+      ModelEvaluation ev = std::move(all[i]);
       const int runs = static_cast<int>(dataset.experiments.size() * options.seeds.size());
       StageRecord& s = stage(stage_name);
       s.evaluations += 1;

@@ -1,4 +1,5 @@
 #include "granevo/runs/cost_model.hpp"
+#include "granevo/dem/deck.hpp"
 
 #include <unistd.h>
 
@@ -218,10 +219,19 @@ StepEstimate CostModel::steps(const dem::Particle& particle, const dem::Triaxial
   const double dt = p.timestep();
   s.grow = p.packing.growth_steps;
   s.consolidate = consolidation_time(particle, p) / dt;
+  if (p.loading.stop_after == "packing") return s;  // a packing-only run: no compression
+  // Strain travelled: the final strain, half the ramp, and each unload-reload cycle twice.
   double strain = p.loading.final_strain + 0.5 * p.loading.ramp_strain;
-  if (p.loading.unload_reload.enabled && p.loading.unload_reload.at_strain < p.loading.final_strain)
-    strain += 2.0 * p.loading.unload_reload.amplitude;
-  s.shear = strain / (p.loading.strain_rate_per_s * dt);
+  for (const auto& c : p.loading.unload_reload.schedule())
+    if (c.at_strain < p.loading.final_strain) strain += 2.0 * c.amplitude;
+  // The platen speed by the rate rule, over the expected consolidated sample height.
+  double h0 = p.loading.reference_height_m;
+  try {
+    h0 = dem::design_cell(p, particle).final_height_m;
+  } catch (const std::exception&) {  // a cell the engine would refuse: the reference height
+  }
+  const double rate = h0 > 0.0 ? p.platen_speed_m_per_s(h0) / h0 : p.loading.strain_rate_per_s;
+  s.shear = strain / (rate * dt);
   return s;
 }
 

@@ -32,6 +32,10 @@ struct ExperimentFit {
   double chi2 = 0.0;
   int n_bins = 0;
   double stress_rmse_rel = 0.0;
+  /// The simulated initial packing fraction over the replicates (n = 0: not reported) and its
+  /// pooled per-replicate sd: how much a candidate moved the packing against the base model.
+  SampleStats packing;
+  double packing_sd = 0.0;
 };
 
 /// What selection needs of one model's comparison with the dataset.
@@ -53,6 +57,9 @@ struct FitSummary {
   /// sum of z^2 of the misfit bins per observable ("stress", "volumetric_strain", ...): where
   /// the misfit is (diagonal approximation of chi2).
   std::map<std::string, double> chi2_by_observable;
+  /// Measured against simulated initial packing fraction (PreparationCheck::differs: the
+  /// packings do not start where the samples did, beyond noise).
+  PreparationCheck preparation;
 };
 [[nodiscard]] FitSummary summarize(const DatasetComparison& comparison);
 
@@ -85,10 +92,14 @@ struct DataCoverage {
   double min_final_strain = 0.0;      ///< the shortest curve's last strain
   int min_small_strain_points = 0;    ///< fewest points any curve has in [0, small_strain_upper]
   int n_strain_rates = 0;
-  bool unload_reload = false;         ///< the format has no cycles yet: always false
+  bool unload_reload = false;         ///< some experiment has an unload-reload cycle
+  int n_packing_measured = 0;         ///< experiments with a measured initial packing fraction
 };
 
 struct SelectionOptions {
+  /// A candidate "changes the preparation" when it moves the simulated initial packing
+  /// fraction of some experiment by more than this many standard errors from the base model.
+  double packing_shift_z = 3.0;
   Criterion criterion = Criterion::Bic;
   /// Resolved needs criterion(base) - criterion(best) >= resolve_threshold (10: "very strong"
   /// on Kass & Raftery's scale for 2 ln B) ...
@@ -164,6 +175,11 @@ struct RankedEffect {
   bool raises_stress_error = false;
   bool raises_modulus_error = false;
   std::vector<std::string> remaining_failures;
+  /// The largest move of the simulated initial packing fraction against the base model (the
+  /// experiment, the shift and its z): a candidate that changes the packing may stand for a
+  /// preparation difference the dataset cannot rule out when it does not measure phi.
+  std::string packing_shift_experiment;
+  double packing_shift = 0.0, packing_shift_z = 0.0;
   double error_before = 0.0, error_after = 0.0;  ///< overall stress_rmse_rel
   std::optional<double> volumetric_error_before, volumetric_error_after;  ///< FitSummary::volumetric_rmse
   std::optional<double> modulus_error_before, modulus_error_after;        ///< FitSummary::modulus_rmse_rel
@@ -182,7 +198,7 @@ struct Recommendation {
   std::string reason;
 };
 
-/// kind: "resolved", "partially_explains", "ambiguous", "improvement_within_noise",
+/// kind: "resolved", "partially_explains", "ambiguous", "preparation_differs", "improvement_within_noise",
 /// "model_fits_within_noise" or "no_candidate_explains_misfit" (docs/calibration.md, section 7).
 struct Verdict {
   bool resolved = false;
