@@ -115,6 +115,11 @@ int run_diagnose(const CalibrationArgs& a) {
     return 0;
   }
   if (!a.quiet) std::cerr << calibration::plan_text(plan);
+  s.service->progress().set_total(plan.runs);
+  o.on_stage = [&](const std::string& stage, const std::string& who, long runs) {
+    s.service->progress().set_stage(stage, runs);
+    s.service->progress().set_candidate(who.size() > 60 ? who.substr(0, 57) + "..." : who);
+  };
   const auto started = std::chrono::steady_clock::now();
   o.on_progress = [&](const calibration::DiagnosisProgress& p) {
     // ETA: the plan's remaining runs, its cost per run corrected by what the finished runs

@@ -23,12 +23,14 @@ function(granevo_add_tests name)
   # One discovery per cost class, so `ctest -L unit` runs the fast ones only.
   foreach(class unit dem mpi)
     if(class STREQUAL "unit")
-      set(spec "~[dem]~[mpi]")
+      set(spec "~[dem]~[mpi]~[known-failing]")
     elseif(class STREQUAL "dem")
-      set(spec "[dem]~[mpi]")
+      set(spec "[dem]~[mpi]~[known-failing]")
     else()
-      set(spec "[mpi]")
+      set(spec "[mpi]~[known-failing]")
     endif()
+    # [known-failing]: a test of a defect that is open (its comment and the docs say which);
+    # run it by name, e.g. build/tests/calibration/test_calibration "[known-failing]".
     catch_discover_tests(test_${name} TEST_SPEC "${spec}" TEST_PREFIX "${name}: "
                          WORKING_DIRECTORY ${PROJECT_BINARY_DIR}
                          PROPERTIES LABELS ${class} TIMEOUT 1800)

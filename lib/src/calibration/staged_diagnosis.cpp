@@ -153,6 +153,16 @@ struct Staged {
     // Every model of the stage in one batch (evaluate_models: one simulate_batch call keeps
     // every thread or MPI rank busy across candidates); a batch the simulator refuses as a
     // whole falls back to one model at a time.
+    if (o.on_stage) {
+      std::string who;
+      std::vector<std::string> seen;
+      for (const auto& l : labels)
+        if (!l.empty() && std::find(seen.begin(), seen.end(), l) == seen.end()) {
+          seen.push_back(l);
+          who += (who.empty() ? "" : ", ") + l;
+        }
+      o.on_stage(stage_name, who, static_cast<long>(models.size() * dataset.experiments.size() * options.seeds.size()));
+    }
     std::vector<ModelEvaluation> all;
     try {
       all = evaluate_models(sim, dataset, models, options);

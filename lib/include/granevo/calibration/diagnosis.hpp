@@ -218,6 +218,9 @@ struct DiagnosisOptions {
   std::function<void(const std::string& effect, int index, int total)> on_candidate;
   /// Called after every model evaluation.
   std::function<void(const DiagnosisProgress&)> on_progress;
+  /// Staged: called before each batch of evaluations with its stage, the candidates it
+  /// evaluates (joined with ", ") and the engine runs it asks for (the progress line's stage).
+  std::function<void(const std::string& stage, const std::string& candidates, long runs)> on_stage;
   void validate() const;
 };
 
