@@ -50,6 +50,7 @@ struct CalibrationArgs {
   bool no_subset = false;
   int refinements = 2;
   int max_refined = 0;
+  int max_pairs = 2;
   bool no_pairs = false;
   /// Set by run_calibration_command: threads (--jobs) or the MPI ranks.
   runs::Scheduler* scheduler = nullptr;

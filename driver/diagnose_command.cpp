@@ -88,6 +88,7 @@ int run_diagnose(const CalibrationArgs& a) {
   o.staged.screening.pressure_subset = !a.no_subset;
   o.staged.refinements = a.refinements;
   o.staged.max_refined = a.max_refined;
+  o.staged.max_pairs = a.max_pairs;
   o.staged.forward = !a.no_pairs;
   o.calibration.evaluation = s.evaluation;
   o.calibration.budget = a.budget;
@@ -243,6 +244,7 @@ void add_diagnose_command(CLI::App& app) {
   cmd->add_option("--refinements", a->refinements, "Staged: full-design evaluations per refined candidate (default 2)");
   cmd->add_option("--max-refined", a->max_refined, "Staged: refine at most this many candidates (default 0: no limit)");
   cmd->add_flag("--no-pairs", a->no_pairs, "Staged: do not try the best effect plus each other one");
+  cmd->add_option("--max-pairs", a->max_pairs, "Staged: refine at most this many pairs (default 2)");
   cmd->add_option("--validation-seeds", a->validation_seeds,
                   "Held-out seeds on which the fitted candidates are judged (default: as many as --seeds; 0: judge on the "
                   "fitting seeds)");

@@ -278,3 +278,27 @@ TEST_CASE("sample preparation comes before physics in the verdict", "[unit][cali
     CHECK(s.verdict.statement.find("--match-packing") != std::string::npos);
   }
 }
+
+TEST_CASE("a verdict short of resolved says what is missing: phi, or a candidate left unfitted", "[unit][calibration]") {
+  // The base model misses beyond noise, nothing explains it.
+  const FitSummary base = fit(400.0, 300.0);
+  CandidateFit weak = candidate("friction", 1, 396.0, 296.0);
+  CandidateFit open;
+  open.effect = "friction+contact_stiffness";
+  open.effects = {"friction", "contact_stiffness"};
+  open.n_parameters = 2;
+  open.screened_out = true;
+  open.optimistic_gain = 120.0;
+  open.message = "not refined: the limit of 2 refined candidates was reached";
+  const Selection s = select_effect(base, {weak, open}, rich_coverage());
+  CHECK_FALSE(s.verdict.resolved);
+  bool asks_phi = false;
+  for (const auto& r : s.verdict.recommendations) asks_phi = asks_phi || r.measurement.find("initial packing fraction") != std::string::npos;
+  CHECK(asks_phi);
+  CHECK(s.verdict.statement.find("Not tested on the full design: friction+contact_stiffness") != std::string::npos);
+  // With phi measured everywhere, phi is not asked for.
+  DataCoverage measured = rich_coverage();
+  measured.n_packing_measured = 8;
+  for (const auto& r : select_effect(base, {weak}, measured).verdict.recommendations)
+    CHECK(r.measurement.find("initial packing fraction") == std::string::npos);
+}

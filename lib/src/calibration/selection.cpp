@@ -231,8 +231,10 @@ std::vector<ExperimentOutcome> experiment_outcomes(const FitSummary& before, con
   return out;
 }
 
-Selection select_effect(const FitSummary& baseline, const std::vector<CandidateFit>& candidates,
-                        const DataCoverage& cov, const SelectionOptions& o) {
+namespace {
+
+Selection select_effect_rules(const FitSummary& baseline, const std::vector<CandidateFit>& candidates,
+                              const DataCoverage& cov, const SelectionOptions& o) {
   o.validate();
   if (baseline.n_bins < 1) throw InputError("select_effect.baseline", "needs a misfit over at least one bin", "0 bins");
   Selection s;
@@ -592,6 +594,35 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
                   "), but no candidate explains the misfit (best: " + name + ", -2 ln L gain " + fmt("%.3g", gain) +
                   "). The missing effect is not among the candidates, or shows only where nothing was measured.";
   coverage_recommendations(ok, false);
+  return s;
+}
+
+}  // namespace
+
+Selection select_effect(const FitSummary& baseline, const std::vector<CandidateFit>& candidates,
+                        const DataCoverage& cov, const SelectionOptions& o) {
+  Selection s = select_effect_rules(baseline, candidates, cov, o);
+  Verdict& v = s.verdict;
+  if (v.resolved) return s;
+  // Whatever the reason nothing was resolved: a base model that misses the data beyond the
+  // noise on a dataset without the initial packing fraction may be prepared differently, and
+  // only the measured phi can tell (a loose sample contracts where a dense one dilates).
+  const bool base_misses = s.baseline_p_value < o.fit_alpha;
+  if (base_misses && cov.n_packing_measured < cov.n_experiments && v.kind != "preparation_differs")
+    add_unique(v.recommendations, {"initial packing fraction (density at the start of shear) of every sample",
+                                   "the base model misses beyond noise and the dataset does not say how densely the samples "
+                                   "were packed: a preparation difference cannot be ruled out (docs/calibration.md, section 5a)"});
+  // A candidate left unfitted whose bound could still reach the threshold: say so, the
+  // verdict is then incomplete rather than negative.
+  const RankedEffect* open = nullptr;
+  for (const auto& r : s.ranking)
+    if (r.status == "screened_out" && r.optimistic_delta && *r.optimistic_delta >= o.resolve_threshold &&
+        (!open || *r.optimistic_delta > *open->optimistic_delta))
+      open = &r;
+  if (open)
+    v.statement += " Not tested on the full design: " + open->effect + " (its screening bound, " +
+                   fmt("%.3g", *open->optimistic_delta) + ", could reach the threshold; " + open->message +
+                   "): the verdict is incomplete (diagnose --max-refined / --max-pairs fit more candidates).";
   return s;
 }
 
