@@ -54,9 +54,11 @@ def main():
         for p0 in [float(x) for x in a.pressures.split(",")]:
             out = os.path.join(a.out, f"{shape}_{int(p0 / 1e3)}k")
             cmd = [a.granevo, "triaxial", "--shape", shape, "--particles", str(SHAPES[shape]), "--seeds", str(a.seeds),
-                   "--confining-pressure", str(p0), "--set", "loading.stop_after=packing", "--set", "loading.final_strain=0.001",
+                   "--confining-pressure", str(p0), "--set", "loading.stop_after=packing",
                    "--out", out, "--no-plot", "--json"]
             r = subprocess.run(cmd, capture_output=True, text=True)
+            if r.returncode != 0 and "error:" in r.stderr:
+                print(f"[packings] {shape} {p0:.0f} Pa: {r.stderr.strip()[-300:]}", file=sys.stderr)
             results = []
             for f in sorted(glob.glob(os.path.join(out, "**", "result.json"), recursive=True)):
                 with open(f) as fh:
