@@ -1,6 +1,8 @@
 // Bad inputs to compare / diagnose / calibrate / synthesize: one clear error naming the problem,
 // exit code 2, before any simulation runs (unit: no LIGGGHTS run).
 #include <catch2/catch.hpp>
+
+#include "scratch.hpp"
 #include <filesystem>
 
 #include "cli.hpp"
@@ -15,12 +17,7 @@ namespace {
 const std::string kGood = std::string(GRANEVO_SOURCE_DIR) + "/tests/data/datasets/good";
 const std::string kBroken = std::string(GRANEVO_SOURCE_DIR) + "/tests/data/datasets/broken";
 
-fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("granevo_cal_cli_" + name);
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
-}
+fs::path scratch(const std::string& name) { return testing::scratch_dir("granevo_cal_cli_", name); }
 
 testing::CliResult run(std::vector<std::string> args) { return testing::run_cli(args); }
 

@@ -1,6 +1,8 @@
 // The effect library's checks against the installed LIGGGHTS build (its style table from
 // `liggghts -h`) and `granevo effects` (unit: no simulation; the table is read once, ~0.1 s).
 #include <catch2/catch.hpp>
+
+#include "scratch.hpp"
 #include <filesystem>
 
 #include "cli.hpp"
@@ -16,12 +18,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("granevo_effects_cmd_" + name);
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
-}
+fs::path scratch(const std::string& name) { return testing::scratch_dir("granevo_effects_cmd_", name); }
 
 const char* kHelp = R"(LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, compiled 2022-01-26)
 

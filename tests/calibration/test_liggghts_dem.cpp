@@ -2,6 +2,8 @@
 // common random numbers across models, cached, failures as statuses, physical moduli, and the
 // compare / calibrate commands end to end on a synthetic dataset.
 #include <catch2/catch.hpp>
+
+#include "scratch.hpp"
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -20,12 +22,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("granevo_cal_dem_" + name);
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
-}
+fs::path scratch(const std::string& name) { return testing::scratch_dir("granevo_cal_dem_", name); }
 
 // A cheap experiment: 64 triangle trimers (the fewest that give the 12 lateral plates the
 // 1.25 grain widths the engine requires) compressed to 0.4 % strain.

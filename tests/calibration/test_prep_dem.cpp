@@ -6,6 +6,8 @@
 // in the unload-reload modulus beyond noise, with evidence beyond the monotonic curves'. Plus
 // the DEM curve -> Curve conversion with its cycle ([unit]).
 #include <catch2/catch.hpp>
+
+#include "scratch.hpp"
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -23,12 +25,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("granevo_prep_dem_" + name);
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
-}
+fs::path scratch(const std::string& name) { return testing::scratch_dir("granevo_prep_dem_", name); }
 
 SyntheticExperiment trimers(const std::string& id, double pressure, double final_strain) {
   SyntheticExperiment x;
