@@ -242,13 +242,7 @@ TEST_CASE("effects on the engine at 40 kPa: softer contacts; a looser packing", 
   fs::remove_all(dir);
 }
 
-// Known-failing (hidden from the suite, run with its name): since the engine's multi-cycle
-// rewrite the simulated cycle is wrong - the deviator falls by ~40 % before the reversal and
-// rises at the end of unloading, the unloading slope (28 MPa) comes out below the reloading
-// slope (55 MPa); the single-cycle engine gave 54 / 42 MPa on the same protocol. Measured
-// with granevo triaxial on 64 triangle trimers at 40 kPa, 0.5 and 2 /s (docs/triaxial.md,
-// "Unload-reload cycles", known defect).
-TEST_CASE("effects on the engine: elastic-plastic contacts stiffen an unload-reload cycle", "[.][known-failing][dem][calibration]") {
+TEST_CASE("effects on the engine: elastic-plastic contacts stiffen an unload-reload cycle", "[dem][calibration]") {
   // The cycle (0.05 % strain amplitude at 0.3 %) unloads the contacts along k2 = 4 k1.
   const fs::path dir = scratch("cycle");
   LiggghtsSimulatorOptions o;

@@ -192,7 +192,7 @@ TEST_CASE("another preparation is seen first, then matched: compare within noise
 // wrong since its multi-cycle rewrite (see test_effects_dem.cpp and docs/triaxial.md,
 // "Unload-reload cycles", known defect): with cycles the misfit came out 47-110 below the
 // monotonic one instead of > 9 above it.
-TEST_CASE("a softer tangential spring shows in the unload-reload modulus beyond noise", "[.][known-failing][dem][calibration]") {
+TEST_CASE("a softer tangential spring shows in the unload-reload modulus beyond noise", "[dem][calibration]") {
   const auto t0 = std::chrono::steady_clock::now();
   const fs::path dir = scratch("cycles");
   LiggghtsSimulator sim(load_effect_library(), options(dir / "runs"));
@@ -204,8 +204,7 @@ TEST_CASE("a softer tangential spring shows in the unload-reload modulus beyond 
   const json loading = {{"rate_rule", "strain-rate"}};
   spec.model.protocol = {{"packing", {{"growth_steps", 1500}}}, {"loading", loading}};
   spec.model.effects = {{"tangential_stiffness_ratio", {{"ratio", 0.06}}}};
-  // 1 /s: the engine reverses the platen at its servo updates (every 200 steps, 3e-4 strain
-  // at 1 /s, 6e-4 at 2 /s), so the cycle's depth is 0.05 % only at the slower rate.
+  // 1 /s: the rate the cycle's design (0.05 % deep at 0.3 %, 10 readings per branch) was set at.
   for (double p : {100e3, 150e3, 200e3}) {
     char id[32];
     std::snprintf(id, sizeof id, "tri_p%03dk", static_cast<int>(p / 1e3));

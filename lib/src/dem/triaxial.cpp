@@ -109,6 +109,7 @@ json TriaxialResult::to_json(bool with_curve) const {
       {"log_path", log_path},
       {"seed", seed},
       {"packing_attempts", packing_attempts},
+      {"settle_steps", settle_steps},
       {"rejected_packings", rejected_packings},
       {"estimator", estimator},
       {"youngs_modulus_Pa", number(youngs_modulus_Pa)},
@@ -177,6 +178,7 @@ TriaxialResult TriaxialResult::from_json(const json& j) {
   r.log_path = j.value("log_path", "");
   r.seed = j.value("seed", std::uint64_t{0});
   r.packing_attempts = j.value("packing_attempts", 0);
+  r.settle_steps = j.value("settle_steps", 0LL);
   r.rejected_packings = j.value("rejected_packings", std::vector<std::string>{});
   r.estimator = j.value("estimator", "");
   r.youngs_modulus_Pa = number(j, "youngs_modulus_Pa");

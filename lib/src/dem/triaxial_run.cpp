@@ -456,23 +456,28 @@ private:
 
   // ---- compression
   void set_top_velocity(double v) {
-    // Strain control through the servo: an unreachable (or vanishing) force target makes the
-    // controller saturate at vel_max, which takes effect at the next run's set-up.
-    const double target = v >= 0 ? 1e6 * p0_ * a0_ : 1e-6 * p0_ * a0_;
+    // Strain control through the servo, changed without a run set-up. With a force target S
+    // far beyond reach (1e6 x the confining force) and gain kp <= 1 the controller's output
+    // is vel_max x kp x (1 +- F/S): the speed is kp x vel_max to ~1e-6, and a new kp takes
+    // effect at the next step. (A new servo/vel_max would take effect only at a set-up, and
+    // a set-up in this LIGGGHTS build clears every grain-grain tangential spring: see
+    // docs/triaxial.md, "Unload-reload cycles".) Unloading: the target's sign reversed.
+    const double speed = std::abs(v);
+    if (speed > top_vmax_)
+      throw RunFailure{"the platen speed " + fmt(speed) + " m/s exceeds the top servo's vel_max " + fmt(top_vmax_) +
+                       " m/s (2 x packing.compaction_strain_rate_per_s x the cell height): lower loading.fast_rate_factor or the rate"};
+    const double target = (v >= 0 ? 1e6 : -1e6) * p0_ * a0_;
     e_.command("fix_modify top servo/target_val " + fmt(target));
-    e_.command("fix_modify top servo/ctrlParam 2 0 0");
-    e_.command("fix_modify top servo/vel_max " + fmt(std::max(std::abs(v), 1e-9)));
+    e_.command("fix_modify top servo/ctrlParam " + fmt(speed / top_vmax_) + " 0 0");
   }
 
   double strain() const { return (z0_ - z_top_) / h0_; }
 
   // Runs `steps` in chunks of the servo update interval at the current top velocity.
-  void advance(long long steps, bool init_first) {
-    bool init = init_first;
+  void advance(long long steps) {
     while (steps > 0) {
       const long long n = std::min<long long>(steps, p_.servo.update_steps);
-      run(n, init);
-      init = false;
+      run(n);
       steps -= n;
       read_walls();
       update_servos(false);
@@ -485,10 +490,30 @@ private:
     const double duration = strain_span * h0_ / std::max(v_mean, 1e-12);
     const long long per = std::max<long long>(1, std::llround(duration / dt_ / 10.0));
     for (int k = 0; k < 10; ++k) {
-      const double v = v0 + (v1 - v0) * (k + 0.5) / 10.0;
-      set_top_velocity(v);
-      advance(per, true);
+      set_top_velocity(v0 + (v1 - v0) * (k + 0.5) / 10.0);
+      advance(per);
     }
+  }
+
+  // After the set-up that the packed and shear stages need (the grains' friction restored,
+  // the sample averages defined), which clears the tangential springs: every wall back on its
+  // stress servo until the sample holds the confining stress at rest again (as consolidation
+  // judges it), so that the compression starts from equilibrium at the grains' friction.
+  void settle() {
+    StageClock clock(result_.stages, "settle", steps_);
+    const int update = p_.servo.update_steps;
+    const double tol = p_.consolidation.stress_tolerance;
+    update_servos(true);
+    int held = 0, checks = 0;
+    for (; checks < 10 * p_.consolidation.hold_checks + 10 && held < p_.consolidation.hold_checks; ++checks) {
+      run(update);
+      read_walls();
+      const bool ok = std::abs(lateral_stress() / p0_ - 1.0) < tol && std::abs(top_stress() / p0_ - 1.0) < tol &&
+                      std::abs(bottom_stress() / p0_ - 1.0) < tol && rms_speed() < p_.consolidation.speed_tolerance_m_per_s;
+      held = ok ? held + 1 : 0;
+      update_servos(true);
+    }
+    result_.settle_steps = static_cast<long long>(checks) * update;
   }
 
   void shear() {
@@ -498,6 +523,12 @@ private:
     const double v_nominal = p_.platen_speed_m_per_s(height_);
     sample_steps_ = static_cast<int>(std::max(1LL, std::llround(p_.loading.sample_strain * height_ / v_nominal / dt_)));
     e_.command("variable granevo_sample_steps equal " + std::to_string(sample_steps_));
+    // The shear stage's fixes come in with the one set-up of the compression, then the sample
+    // settles; from here on no run is set up again (set_top_velocity).
+    e_.command("echo log");
+    stage("shear");
+    e_.command("echo none");
+    settle();
     // Align the time-averaged samples with the start of the compression.
     const long long now = std::llround(*e_.variable("granevo_step"));
     if (now % sample_steps_) {
@@ -509,9 +540,6 @@ private:
     a0_ = section_;
     start_step_ = std::llround(*e_.variable("granevo_step"));
     phase_marks_ = {{start_step_, static_cast<int>(LoadPhase::Loading), 0}};
-    e_.command("echo log");
-    stage("shear");
-    e_.command("echo none");
 
     // v: the base platen speed (loading, and every unload-reload cycle); v_load: the loading
     // speed now (fast_rate_factor x v beyond fast_after_strain).
@@ -526,7 +554,6 @@ private:
     ramp(0.0, v, ramp_strain);
     set_top_velocity(v);
     std::size_t next_cycle = 0;
-    bool first = true;
     const auto mark = [&](LoadPhase phase, int cycle) {
       phase_marks_.push_back({start_step_ + steps_since_start(), static_cast<int>(phase), cycle});
     };
@@ -534,10 +561,9 @@ private:
     // Runs at platen speed `speed` (signed) until the strain reaches `target` (to half a step).
     const auto run_to = [&](double target, double speed) {
       const double direction = speed > 0 ? 1.0 : -1.0;
-      bool init = true;
       while (direction * (target - strain()) > 0.5 * per_step(std::abs(speed))) {
         const long long left = std::llround(direction * (target - strain()) / per_step(std::abs(speed)));
-        advance(std::clamp<long long>(left, 1, p_.servo.update_steps), std::exchange(init, false));
+        advance(std::clamp<long long>(left, 1, p_.servo.update_steps));
       }
     };
     while (strain() < final_strain) {
@@ -567,7 +593,6 @@ private:
             set_top_velocity(v_load);
           }
           ++next_cycle;
-          first = true;
           continue;
         }
       }
@@ -576,10 +601,9 @@ private:
         v_load = fast * v;
         ramp(v, v_load, ramp_strain);
         set_top_velocity(v_load);
-        first = true;
         continue;
       }
-      advance(p_.servo.update_steps, std::exchange(first, false));
+      advance(p_.servo.update_steps);
       progress("shear", strain(), std::min(1.0, strain() / final_strain));
     }
   }

@@ -35,6 +35,7 @@ struct TriaxialResult {
   std::string log_path;
   std::uint64_t seed = 0;
   int packing_attempts = 0;                 ///< packings generated (1 = the first one was clean)
+  long long settle_steps = 0;               ///< steps the sample settled at the grains' friction before compression
   std::vector<std::string> rejected_packings;  ///< why each rejected packing was rejected
 
   StressStrainCurve curve;
