@@ -223,7 +223,7 @@ TEST_CASE("the installed LIGGGHTS applies each contact law as the effects descri
   if (!std::getenv("GRANEVO_KEEP_TEST_FILES")) fs::remove_all(dir);
 }
 
-TEST_CASE("effects on the engine at 40 kPa: softer contacts; a looser packing", "[dem][calibration]") {
+TEST_CASE("effects on the engine at 40 kPa: softer contacts, a looser packing", "[dem][calibration]") {
   // One experiment id: every model sees the same packing seeds (the packings themselves differ:
   // both effects act while the sample is packed).
   const fs::path dir = scratch("p040k");

@@ -72,7 +72,7 @@ TEST_CASE("CMA-ES through ask/tell spends exactly its budget and converges on a 
   CHECK(make_minimiser(o)(again.batch(), {0.0, 0.0}, 120).best_x == r.best_x);
 }
 
-TEST_CASE("auto picks the line search for one parameter; line refuses two", "[unit][calibration]") {
+TEST_CASE("auto picks the line search for one parameter, line refuses two", "[unit][calibration]") {
   Counted one{[](const std::vector<double>& x) { return std::abs(x[0] - 0.5); }};
   (void)make_minimiser({})(one.batch(), {0.0}, 6);
   CHECK(one.batches == 4);  // the grid of 3 (x0 = 0 is on it), then one refinement per batch

@@ -47,7 +47,7 @@ TEST_CASE("the ledger keeps records across reopenings and refuses repeats", "[un
   fs::remove_all(dir);
 }
 
-TEST_CASE("tasks and results round-trip through JSON; callables never throw", "[unit][campaign]") {
+TEST_CASE("tasks and results round-trip through JSON, callables never throw", "[unit][campaign]") {
   Task t{"g0001-c02-r0", 1, 2, 0, {0.5, -1.25}, 42};
   const Task back = task_from_json(nlohmann::json::parse(to_json(t).dump()));
   CHECK(back.id == t.id);

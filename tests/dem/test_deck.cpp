@@ -90,7 +90,7 @@ TEST_CASE("stage commands join continuation lines and drop comments", "[unit]") 
   CHECK(cmds[2].second == "run 10");
 }
 
-TEST_CASE("default deck renders every stage; golden file for the format", "[unit]") {
+TEST_CASE("default deck renders every stage, golden file for the format", "[unit]") {
   TriaxialProtocol p;
   p.particles.count = 200;
   p.deck.fragments.push_back({"before_shear", "print \"shear starts\""});

@@ -17,7 +17,7 @@ TEST_CASE("number lists parse and name the bad item", "[unit][io]") {
   CHECK_THROWS_WITH(io::parse_number_list("1 2", "--angles"), Catch::Contains("'1 2'"));
 }
 
-TEST_CASE("files are written atomically and read back; JSON errors name the place", "[unit][io]") {
+TEST_CASE("files are written atomically and read back, JSON errors name the place", "[unit][io]") {
   const fs::path dir = fs::temp_directory_path() / "granevo_test_files";
   fs::remove_all(dir);
   io::write_json(dir / "sub" / "a.json", {{"x", 1}});

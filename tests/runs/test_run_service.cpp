@@ -122,7 +122,7 @@ TEST_CASE("a torn last ledger line (killed mid-write) is dropped and that run is
   fs::remove_all(dir);
 }
 
-TEST_CASE("without a ledger the service keeps finished runs in memory; reuse can be switched off", "[unit][runs]") {
+TEST_CASE("without a ledger the service keeps finished runs in memory, reuse can be switched off", "[unit][runs]") {
   Counting exec;
   ThreadScheduler pool(2);
   RunService s(pool);

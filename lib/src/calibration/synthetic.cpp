@@ -112,9 +112,8 @@ SyntheticSpec synthetic_spec_from_json(const json& j, const std::string& where) 
     x.final_strain = e.number("final_strain", 0.03, [](double v) { return v > 0 && v <= 0.3; }, "must be in (0, 0.3]");
     if (e.has("unload_reload")) {
       const json cycles = e.raw("unload_reload");
-      if (!cycles.is_array() || cycles.size() > 1)
-        throw InputError(at + ".unload_reload", "must be an array of at most one cycle {at_strain, amplitude} (the engine performs one)",
-                         cycles.dump());
+      if (!cycles.is_array())
+        throw InputError(at + ".unload_reload", "must be an array of cycles {at_strain, amplitude}", cycles.dump());
       for (std::size_t k = 0; k < cycles.size(); ++k) {
         io::JsonReader c(cycles[k], at + ".unload_reload[" + std::to_string(k) + "]");
         PlannedCycle pc;
@@ -126,6 +125,9 @@ SyntheticSpec synthetic_spec_from_json(const json& j, const std::string& where) 
         if (!(pc.at_strain < x.final_strain))
           throw InputError(c.path_of("at_strain"), "must be below the experiment's final_strain " + to_message(x.final_strain),
                            to_message(pc.at_strain));
+        if (!x.unload_reload.empty() && !(pc.at_strain > x.unload_reload.back().at_strain))
+          throw InputError(c.path_of("at_strain"), "must be above the previous cycle's at_strain " +
+                           to_message(x.unload_reload.back().at_strain) + " (cycles in loading order)", to_message(pc.at_strain));
         x.unload_reload.push_back(pc);
       }
     }

@@ -665,6 +665,8 @@ ShearSamples read_shear_samples(const fs::path& file, const CellDesign& cell, do
     long long step = 0;
     double ftop = 0, fbottom = 0, ztop = 0;
     row >> step >> ftop >> fbottom >> ztop;
+    // Samples of the settle before the compression (the averages start with the shear stage).
+    if (row && step <= marks.front().step) continue;
     double lateral_force = 0;
     bool good = static_cast<bool>(row);
     for (int i = 0; i < n && good; ++i) {

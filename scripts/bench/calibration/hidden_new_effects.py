@@ -5,6 +5,7 @@ two effects at once, each diagnosed with the whole effect library (or --candidat
     nice /usr/bin/python3 scripts/bench/calibration/hidden_new_effects.py --case capillary
         [--case elastic_plastic | pair] [--candidates a,b,c] [--seeds 2] [--budget 3]
         [--particles 64] [--lab-samples 4] [--final-strain 0.01] [--jobs 2]
+        [--cycles none | AT:AMPLITUDE,...]
         [--out scripts/bench/calibration/results/hidden_new_effects_CASE.json]
 
 Cases (triangle trimers, 2.5 mm spheres; each "lab" curve the mean of --lab-samples packings,
@@ -18,7 +19,12 @@ the diagnosis gets only the dataset and the stock model, with --measured-sample-
                    F0 / (p d^2) = 0.1, 0.05, 0.025). Water on the stock 2.5 mm spheres gives 0.005 at
                    5 kPa: invisible (docs/effects.md); --hidden-value 0.072 and --sphere-radius 0.0025
                    run that case.
-  elastic_plastic  k2 / k1 = 4 (restitution 0.5) at 40, 100 and 200 kPa, 2 /s.
+  elastic_plastic  k2 / k1 = 4 (restitution 0.5) at 40, 100 and 200 kPa, 1 /s, one unload-reload
+                   cycle of 0.05 % at 0.3 % read every 0.005 % (--cycles none: monotonic only);
+                   the sample's own strain rate (rate_rule strain-rate: under the platen-speed
+                   rule these 64-clump samples compress ~3x faster and their platens disagree).
+  soft_kt          k_t / k_n = 0.06 instead of 0.2 at 100, 150 and 200 kPa, 1 /s, the same cycle
+                   (issue 13 (c): resolved with cycles, not claimed without: run it twice).
   pair             adhesion F0 = 0.1 N and elastic_plastic k2 / k1 = 3 together (an adhesive,
                    yielding polymer) at 20, 50 and 100 kPa, 2 /s.
 Writes JSON: provenance, design, the machine reference (engine microseconds per sphere-step of
@@ -45,7 +51,13 @@ CASES = {
     },
     "elastic_plastic": {
         "hidden": [{"name": "elastic_plastic", "parameters": {"unloading_stiffness_ratio": 4.0}}],
-        "pressures": [40e3, 100e3, 200e3], "strain_rate": 2.0, "stress_noise": 1000.0,
+        "pressures": [40e3, 100e3, 200e3], "strain_rate": 1.0, "stress_noise": 1000.0,
+        "cycles": [[0.003, 0.0005]], "protocol": {"loading": {"rate_rule": "strain-rate"}},
+    },
+    "soft_kt": {
+        "hidden": [{"name": "tangential_stiffness_ratio", "parameters": {"ratio": 0.06}}],
+        "pressures": [100e3, 150e3, 200e3], "strain_rate": 1.0, "stress_noise": 1000.0,
+        "cycles": [[0.003, 0.0005]], "protocol": {"loading": {"rate_rule": "strain-rate"}},
     },
     "pair": {
         "hidden": [{"name": "adhesion", "parameters": {"pull_off_force_N": 0.1}},
@@ -108,6 +120,8 @@ def main():
     ap.add_argument("--lab-samples", type=int, default=4)
     ap.add_argument("--final-strain", type=float, default=0.01)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--cycles", default=None,
+                    help="unload-reload cycles of every experiment, 'AT:AMPLITUDE,...' in strain, or 'none' (default: the case's)")
     ap.add_argument("--reuse-data", action="store_true", help="keep a dataset already synthesized from the same spec")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
@@ -116,27 +130,39 @@ def main():
         first = case["hidden"][0]["parameters"]
         first[next(iter(first))] = a.hidden_value
     radius = a.sphere_radius or case.get("sphere_radius_m", 0.0025)
+    if a.cycles is not None:
+        case["cycles"] = [] if a.cycles == "none" else [[float(v) for v in c.split(":")] for c in a.cycles.split(",")]
+    cycles = case.get("cycles", [])
+    protocol = json.loads(json.dumps(BASE_PROTOCOL))
+    for key, value in case.get("protocol", {}).items():
+        protocol.setdefault(key, {}).update(value)
     tag = a.case + ("" if a.hidden_value is None else "_%g" % a.hidden_value) + ("" if a.sphere_radius is None else "_R%g" % a.sphere_radius)
+    if a.cycles is not None:
+        tag += "_no_cycles" if not cycles else "_cycles_" + "_".join("%g-%g" % tuple(c) for c in cycles)
     out_json = a.out or os.path.join(ROOT, "scripts", "bench", "calibration", "results", f"hidden_new_effects_{tag}.json")
     work = os.path.join(ROOT, "build", "bench-cache", "hidden_new_effects", tag)
     os.makedirs(work, exist_ok=True)
     spec = {
         "name": f"hidden-{a.case.replace('_', '-')}",
         "description": f"Benchmark dataset of scripts/bench/calibration/hidden_new_effects.py --case {a.case}.",
-        "model": {"protocol": BASE_PROTOCOL, "effects": case["hidden"]},
+        "model": {"protocol": protocol, "effects": case["hidden"]},
         "experiments": [{"id": "tri_p%03dk" % (p / 1e3), "shape": "tri", "sphere_radius_m": radius, "confining_pressure_Pa": p,
                          "n_particles": a.particles,
                          "strain_rate_per_s": case["strain_rate"], "final_strain": a.final_strain} for p in case["pressures"]],
         "measurement": {"strain_step": 0.0005, "stress_noise_Pa": case["stress_noise"], "volumetric_noise": 0.0002,
                         "samples": a.lab_samples},
     }
+    if cycles:
+        for x in spec["experiments"]:
+            x["unload_reload"] = [{"at_strain": c[0], "amplitude": c[1]} for c in cycles]
+        spec["measurement"]["cycle_strain_step"] = 5e-5
     spec_path, data = os.path.join(work, "spec.json"), os.path.join(work, "data")
     reuse = a.reuse_data and os.path.isfile(os.path.join(data, "manifest.json")) and os.path.isfile(spec_path) \
         and json.load(open(spec_path)) == spec
     with open(spec_path, "w") as f:
         json.dump(spec, f, indent=1)
     with open(os.path.join(work, "base_model.json"), "w") as f:
-        json.dump({"protocol": BASE_PROTOCOL}, f)
+        json.dump({"protocol": protocol}, f)
 
     loads, stop = [], threading.Event()
 
@@ -181,7 +207,8 @@ def main():
         "hidden_effects": case["hidden"],
         "design": {"shape": "tri", "sphere_radius_m": radius, "particles": a.particles, "pressures_Pa": case["pressures"],
                    "strain_rate_per_s": case["strain_rate"], "final_strain": a.final_strain, "lab_samples": a.lab_samples,
-                   "stress_noise_Pa": case["stress_noise"], "volumetric_noise": 0.0002},
+                   "stress_noise_Pa": case["stress_noise"], "volumetric_noise": 0.0002,
+                   "unload_reload_cycles": [{"at_strain": c[0], "amplitude": c[1]} for c in cycles], "protocol": protocol},
         "candidates": d.get("candidates"),
         "seeds": a.seeds,
         "validation_seeds": d.get("validation", {}).get("seeds"),
