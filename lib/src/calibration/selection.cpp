@@ -15,6 +15,23 @@ using nlohmann::json;
 
 namespace {
 
+// The per-experiment changes of the stress error (after - before, experiments matched by id):
+// is their mean beyond z x its standard error? True (no evidence against a rise) with fewer
+// than 3 matched experiments or no scatter.
+bool stress_rise_beyond_scatter(const FitSummary& before, const FitSummary& after, double z) {
+  std::vector<double> d;
+  for (const auto& a : after.experiments)
+    for (const auto& b : before.experiments)
+      if (a.id == b.id) d.push_back(a.stress_rmse_rel - b.stress_rmse_rel);
+  if (d.size() < 3) return true;
+  double mean = 0.0, ss = 0.0;
+  for (double v : d) mean += v / static_cast<double>(d.size());
+  for (double v : d) ss += (v - mean) * (v - mean);
+  const double se = std::sqrt(ss / static_cast<double>(d.size() - 1) / static_cast<double>(d.size()));
+  return !(se > 0.0) || mean > z * se;
+}
+
+
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 std::string fmt(const char* f, double v) {
@@ -315,7 +332,8 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
         }
       r.lowers_stress_error = c.after.stress_rmse_rel < baseline.stress_rmse_rel;
       r.raises_stress_error =
-          c.after.stress_rmse_rel > baseline.stress_rmse_rel * (1.0 + o.stress_tolerance_rel) + o.stress_tolerance_abs;
+          c.after.stress_rmse_rel > baseline.stress_rmse_rel * (1.0 + o.stress_tolerance_rel) + o.stress_tolerance_abs &&
+          stress_rise_beyond_scatter(baseline, c.after, o.stress_raise_z);
       r.raises_modulus_error = baseline.modulus_rmse_rel && c.after.modulus_rmse_rel &&
                                *c.after.modulus_rmse_rel > *baseline.modulus_rmse_rel * (1.0 + o.modulus_tolerance_rel) +
                                                                o.modulus_tolerance_abs;

@@ -119,6 +119,10 @@ struct SelectionOptions {
   double modulus_tolerance_abs = 0.01;
   double stress_tolerance_rel = 0.02;
   double stress_tolerance_abs = 0.002;
+  /// ... and, where at least 3 experiments are compared on both sides, beyond the scatter of
+  /// the per-experiment changes of the stress error: their mean > stress_raise_z x its
+  /// standard error (a paired test; a rise that one noisy experiment makes is no rise).
+  double stress_raise_z = 2.0;
   /// A significant trend left after a candidate counts as a remaining systematic misfit when
   /// the residual it predicts reaches this size somewhere in the data (relative quantities:
   /// modulus, peak, stress bias) ...
