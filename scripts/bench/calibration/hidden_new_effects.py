@@ -26,7 +26,7 @@ the diagnosis gets only the dataset and the stock model, with --measured-sample-
   soft_kt          k_t / k_n = 0.06 instead of 0.2 at 100, 150 and 200 kPa, 1 /s, the same cycle
                    (issue 13 (c): resolved with cycles, not claimed without: run it twice).
   pair             adhesion F0 = 0.1 N and elastic_plastic k2 / k1 = 3 together (an adhesive,
-                   yielding polymer) at 20, 50 and 100 kPa, 2 /s.
+                   yielding polymer) at 20, 50 and 100 kPa, 1 /s, the same cycle.
 Writes JSON: provenance, design, the machine reference (engine microseconds per sphere-step of
 the stock 64-trimer fitness test, measured in the same run), the load average, synthesis and
 diagnosis cost, the verdict and the ranking. Work files go to build/bench-cache/hidden_new_effects/CASE/.
@@ -62,7 +62,8 @@ CASES = {
     "pair": {
         "hidden": [{"name": "adhesion", "parameters": {"pull_off_force_N": 0.1}},
                    {"name": "elastic_plastic", "parameters": {"unloading_stiffness_ratio": 3.0}}],
-        "pressures": [20e3, 50e3, 100e3], "strain_rate": 2.0, "stress_noise": 1000.0,
+        "pressures": [20e3, 50e3, 100e3], "strain_rate": 1.0, "stress_noise": 1000.0,
+        "cycles": [[0.003, 0.0005]], "protocol": {"loading": {"rate_rule": "strain-rate"}},
     },
 }
 
