@@ -24,11 +24,8 @@ bool stress_rise_beyond_scatter(const FitSummary& before, const FitSummary& afte
     for (const auto& b : before.experiments)
       if (a.id == b.id) d.push_back(a.stress_rmse_rel - b.stress_rmse_rel);
   if (d.size() < 3) return true;
-  double mean = 0.0, ss = 0.0;
-  for (double v : d) mean += v / static_cast<double>(d.size());
-  for (double v : d) ss += (v - mean) * (v - mean);
-  const double se = std::sqrt(ss / static_cast<double>(d.size() - 1) / static_cast<double>(d.size()));
-  return !(se > 0.0) || mean > z * se;
+  const SampleStats change = sample_stats(d);
+  return !(change.se() > 0.0) || change.mean > z * change.se();
 }
 
 

@@ -350,8 +350,7 @@ private:
       top = top_stress() / p0_ - 1.0;
       bottom = bottom_stress() / p0_ - 1.0;
       speed = rms_speed();
-      const bool ok = std::abs(lat) < tol && std::abs(top) < tol && std::abs(bottom) < tol &&
-                      speed < p_.consolidation.speed_tolerance_m_per_s;
+      const bool ok = at_target_and_still(speed);
       held = ok ? held + 1 : 0;
       // A static sample carries the same axial force at both platens. This LIGGGHTS build
       // occasionally stops counting some contacts in the top servo platen's force (seen after
@@ -416,6 +415,14 @@ private:
     result_.packing_fraction = solid_volume_ / (section_ * height_);
     result_.sample_height_m = height_;
     result_.sample_diameter_m = 2.0 * mean_apothem();
+  }
+
+  // Consolidated, as consolidation and the settle before shear judge it: every wall stress
+  // within stress_tolerance of the target and the grains' rms speed below speed_tolerance.
+  bool at_target_and_still(double speed) const {
+    const double tol = p_.consolidation.stress_tolerance;
+    return std::abs(lateral_stress() / p0_ - 1.0) < tol && std::abs(top_stress() / p0_ - 1.0) < tol &&
+           std::abs(bottom_stress() / p0_ - 1.0) < tol && speed < p_.consolidation.speed_tolerance_m_per_s;
   }
 
   // The lowest and highest plate stress / target.
@@ -502,14 +509,12 @@ private:
   void settle() {
     StageClock clock(result_.stages, "settle", steps_);
     const int update = p_.servo.update_steps;
-    const double tol = p_.consolidation.stress_tolerance;
     update_servos(true);
     int held = 0, checks = 0;
     for (; checks < 10 * p_.consolidation.hold_checks + 10 && held < p_.consolidation.hold_checks; ++checks) {
       run(update);
       read_walls();
-      const bool ok = std::abs(lateral_stress() / p0_ - 1.0) < tol && std::abs(top_stress() / p0_ - 1.0) < tol &&
-                      std::abs(bottom_stress() / p0_ - 1.0) < tol && rms_speed() < p_.consolidation.speed_tolerance_m_per_s;
+      const bool ok = at_target_and_still(rms_speed());
       held = ok ? held + 1 : 0;
       update_servos(true);
     }
