@@ -152,6 +152,46 @@ TEST_CASE("full-design evaluations correct the screening's transfer factor", "[u
   CHECK(best_response(t, {{&r}}).x[0][0] == Approx(0.4).margin(0.01));
 }
 
+TEST_CASE("full-design evaluations become nodes that correct a curved response", "[unit][calibration]") {
+  // The true change saturates, g(x) = sqrt(x) x slope, but the screening saw only x = 1, so
+  // its interpolation is linear and puts the best fit of the truth x = 0.25 at 0.5.
+  const Eigen::VectorXd slope = Eigen::VectorXd::Constant(5, 0.1);
+  const Screen sc = linear_screen({85e3}, {slope}, {1.0}, 0.0, true);
+  EffectResponse r({0.0}, sc.screened, sc.points);
+  ResponseTarget t;
+  t.experiments.push_back(target("s0", 85e3, std::sqrt(0.25) * slope, 0.002));
+  double x = best_response(t, {{&r}}).x[0][0];
+  CHECK(x == Approx(0.5).margin(0.01));
+  auto observe = [&](double at) {
+    FeatureSamples o;
+    o.keys = t.experiments[0].keys;
+    const Eigen::VectorXd m = t.experiments[0].base_mean + t.experiments[0].scale.cwiseProduct(std::sqrt(at) * slope);
+    o.samples = (Eigen::MatrixXd(2, 5) << m.transpose(), m.transpose()).finished();
+    o.measured = t.experiments[0].measured;
+    o.scale = t.experiments[0].scale;
+    return o;
+  };
+  // The refinement's order: the transfer factor from the first evaluation, then the node.
+  r.calibrate_transfer(t, {{x}}, {{observe(x)}});
+  REQUIRE(r.add_full_design_point(t, {x}, {observe(x)}));
+  // At the node the prediction is the observation.
+  CHECK(r.change(t.experiments[0], {x}).g(0) == Approx(std::sqrt(x) * slope(0)).epsilon(1e-9));
+  std::vector<double> path{x};
+  for (int round = 0; round < 3; ++round) {
+    x = best_response(t, {{&r}}).x[0][0];
+    path.push_back(x);
+    REQUIRE(r.add_full_design_point(t, {x}, {observe(x)}));
+  }
+  // Each corrected optimum is closer to the truth than the one before, and the last within 0.03.
+  for (std::size_t k = 1; k < path.size(); ++k) CHECK(std::fabs(path[k] - 0.25) < std::fabs(path[k - 1] - 0.25));
+  CHECK(path.back() == Approx(0.25).margin(0.03));
+  // Nothing is added for the off value, several parameters or a mismatched design.
+  CHECK_FALSE(r.add_full_design_point(t, {0.0}, {observe(0.0)}));
+  ResponseTarget other;
+  other.experiments.push_back(target("elsewhere", 85e3, slope));
+  CHECK_FALSE(r.add_full_design_point(other, {0.3}, {observe(0.3)}));
+}
+
 TEST_CASE("two effects' responses add up in a pair", "[unit][calibration]") {
   const Eigen::VectorXd a = (Eigen::VectorXd(4) << 0.2, 0.0, 0.1, 0.0).finished();
   const Eigen::VectorXd b = (Eigen::VectorXd(4) << 0.0, 0.2, 0.0, 0.1).finished();

@@ -195,7 +195,8 @@ TEST_CASE("a run plan lists every stage before the first run", "[unit][calibrati
   CHECK(plan.stages[1].runs == 32);
   CHECK(plan.stages[2].runs == 12);
   CHECK(plan.stages[3].runs == 5 * 2 * 12);
-  CHECK(plan.stages[4].runs == 2 * 32);        // two refined candidates expected, one evaluation each
+  // two refined candidates expected (the most expensive: one parameter each), two evaluations each
+  CHECK(plan.stages[4].runs == 2 * 2 * 32);
   CHECK(plan.stages[4].runs_max == 4 * 2 * 32);  // all four, two evaluations each
   CHECK(plan.runs <= plan.runs_max);
   CHECK(old.runs > 2 * plan.runs);

@@ -311,6 +311,55 @@ void EffectResponse::calibrate_transfer(const ResponseTarget& target, const std:
   lambda_volumetric_ = sxx[1] > 4.0 ? std::clamp(sxy[1] / sxx[1], 0.1, 10.0) : saved_v;
 }
 
+bool EffectResponse::add_full_design_point(const ResponseTarget& target, const std::vector<double>& x,
+                                           const std::vector<FeatureSamples>& observed) {
+  if (x_off_.size() != 1 || x.size() != 1 || observed.size() != target.experiments.size()) return false;
+  if (std::fabs(x[0] - x_off_[0]) <= 1e-9) return false;
+  const std::size_t ns = screened_.size();
+  std::vector<Eigen::VectorXd> g(ns), var(ns);
+  bool matched = false;
+  for (std::size_t s = 0; s < ns; ++s) {
+    // The screening's own prediction first: kept where the full design has no such feature.
+    g[s] = screened_change(s, x, var[s]);
+    const auto& keys = screened_[s].base.keys;
+    for (std::size_t e = 0; e < target.experiments.size(); ++e) {
+      const TargetExperiment& t = target.experiments[e];
+      const FeatureSamples& o = observed[e];
+      if (t.id != screened_[s].id || o.keys != t.keys || o.samples.rows() == 0) continue;
+      const auto idx = key_index(t.keys);
+      const Eigen::VectorXd m = o.mean();
+      const double k = static_cast<double>(o.samples.rows());
+      for (std::size_t f = 0; f < keys.size(); ++f) {
+        const auto it = idx.find(keys[f]);
+        if (it == idx.end() || !std::isfinite(m(it->second))) continue;
+        const Eigen::Index j = it->second;
+        const double lambda = is_volumetric(keys[f]) ? lambda_volumetric_ : lambda_stress_;
+        g[s](static_cast<Eigen::Index>(f)) = (m(j) - t.base_mean(j)) / t.scale(j) / lambda;
+        var[s](static_cast<Eigen::Index>(f)) = rho_ * t.relative_variance(j) * 2.0 / k / (lambda * lambda);
+        matched = true;
+      }
+    }
+  }
+  if (!matched) return false;
+  ScreeningPoint p;
+  p.x = x;
+  p.ok = true;  // its experiments stay empty: it is a node, not a screening evaluation
+  points_.push_back(std::move(p));
+  g_.push_back(std::move(g));
+  var_.push_back(std::move(var));
+  const std::size_t j = points_.size() - 1;
+  Axis& a = axes_[0];
+  const auto at = std::find_if(a.x.begin(), a.x.end(), [&](double v) { return std::fabs(v - x[0]) <= 1e-9; });
+  if (at != a.x.end()) {
+    a.point[static_cast<std::size_t>(at - a.x.begin())] = j;  // the full design replaces the screening there
+  } else {
+    const auto pos = static_cast<std::size_t>(std::lower_bound(a.x.begin(), a.x.end(), x[0]) - a.x.begin());
+    a.x.insert(a.x.begin() + static_cast<std::ptrdiff_t>(pos), x[0]);
+    a.point.insert(a.point.begin() + static_cast<std::ptrdiff_t>(pos), j);
+  }
+  return true;
+}
+
 namespace {
 
 struct PreparedTarget {

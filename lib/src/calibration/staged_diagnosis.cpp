@@ -445,6 +445,7 @@ struct Staged {
     std::vector<std::vector<double>> xs(batch.size());
     std::vector<ModelEvaluation> best(batch.size());
     std::vector<std::vector<double>> best_x(batch.size());
+    std::vector<char> noded(batch.size(), 0);  // a full-design evaluation became a node of its response
     const int rounds = std::max(1, o.staged.refinements);
     for (int round = 0; round < rounds; ++round) {
       std::vector<ModelSpec> models;
@@ -454,12 +455,15 @@ struct Staged {
         Candidate& c = *batch[i];
         std::vector<double> x = c.values_at(c.fit.x);
         if (round > 0) {
-          // The prediction corrected by the first full-design evaluation (single effects with
-          // parameters; pairs and switches are evaluated once), only where that evaluation
-          // disagreed with the prediction beyond its uncertainty.
+          // The prediction corrected by the full-design evaluations so far (single effects with
+          // parameters; pairs and switches are evaluated once). One parameter: every
+          // evaluation is a node of the response (add_full_design_point), so the next point is
+          // the corrected optimum whenever it moved. Several parameters: only the transfer
+          // factors are corrected, and only where the evaluation disagreed with the prediction
+          // beyond its uncertainty.
           if (c.effects.size() != 1 || c.k == 0 || !best[i].ok || !c.responses.front()->usable()) continue;
           const double observed = d.baseline.comparison.misfit.neg2_log_likelihood - best[i].comparison.misfit.neg2_log_likelihood;
-          if (std::fabs(observed - c.fit.gain) <= std::max(2.0 * c.fit.gain_sd, 0.1 * std::fabs(c.fit.gain) + 2.0)) continue;
+          if (!noded[i] && std::fabs(observed - c.fit.gain) <= std::max(2.0 * c.fit.gain_sd, 0.1 * std::fabs(c.fit.gain) + 2.0)) continue;
           const ResponseFit f = best_response(target, terms(c), o.staged.response);
           x = c.values_at(f.x);
           double moved = 0.0;
@@ -489,7 +493,10 @@ struct Staged {
           std::vector<FeatureSamples> observed;
           for (std::size_t e = 0; e < data.experiments.size(); ++e)
             observed.push_back(response_features(data.experiments[e], evs[j].bands[e], fit_eval.comparison.misfit));
-          c.own.front()->calibrate_transfer(target, {xs[i]}, {observed});
+          // The transfer factors from the first evaluation; every evaluation of a one-parameter
+          // effect then becomes a node in the screening's units of those factors.
+          if (!noded[i]) c.own.front()->calibrate_transfer(target, {xs[i]}, {observed});
+          if (c.k == 1 && c.own.front()->add_full_design_point(target, xs[i], observed)) noded[i] = 1;
         }
       }
     }
@@ -922,8 +929,9 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
     std::sort(refine_cost.begin(), refine_cost.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
     const int R = o.staged.refinements;
     const int expected = std::min<int>(2, n), at_most = o.staged.max_refined > 0 ? std::min(n, o.staged.max_refined) : n;
-    PlannedStage rf{"refine", "candidates whose bound can decide the verdict, 1 evaluation each on the fit seeds (" +
-                                  std::to_string(R) + " when the first misses the prediction; expected " +
+    PlannedStage rf{"refine", "candidates whose bound can decide the verdict, on the fit seeds: up to " + std::to_string(R) +
+                                  " evaluations each for one parameter (the response corrected by each), 1 for more (" +
+                                  std::to_string(R) + " when the first misses the prediction); expected " +
                                   std::to_string(expected) + " candidates, at most " + std::to_string(at_most) + ")",
                     0, 0, 0, 0, 0};
     PlannedStage val{"validate", "the refined candidates on the held-out seeds", 0, 0, 0, 0, 0};
@@ -932,10 +940,12 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
       const EffectDescription& e = *refine_cost[static_cast<std::size_t>(i)].second;
       const int evals = e.parameters.empty() ? 1 : R;
       const double cv = V > 0 ? candidate_cost(e, V) : 0.0;
+      // One parameter: the corrected optimum usually moves, so every evaluation is expected.
+      const int expected_evals = e.parameters.size() == 1 ? R : 1;
       if (i < expected) {
-        rf.runs += E * K, rf.core_seconds += c;
+        rf.runs += expected_evals * E * K, rf.core_seconds += expected_evals * c;
         val.runs += V > 0 ? E * V : 0, val.core_seconds += cv;
-        items.push_back({"refine " + e.name + " (if refined)", c + cv});
+        items.push_back({"refine " + e.name + " (if refined)", expected_evals * c + cv});
       }
       if (i < at_most) {
         rf.runs_max += evals * E * K, rf.core_seconds_max += evals * c;

@@ -15,7 +15,7 @@ radius expansion, reference/grow_to_pressure.in), then a timed run at the grains
 The timed run's cost is read as the liggghts process's CPU time between two markers of its
 log (from /proc/PID/stat) and as LIGGGHTS' own "Loop time" (wall).
 
-Used by limit.py and bench.py; `reference_run(...)` is the entry point. Also the machine
+Used by limit.py, peer_speed.py and the machine figure; `reference_run(...)` is the entry point. Also the machine
 figure every DEM benchmark JSON records: machine_figure() = the "clumps" deck at 200 triangle
 trimers (us per sphere-step of LIGGGHTS itself on this machine, now).
 """

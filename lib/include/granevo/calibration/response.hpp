@@ -108,6 +108,17 @@ public:
   /// fit seeds): weighted least squares of the observed relative change on the predicted one.
   void calibrate_transfer(const ResponseTarget& target, const std::vector<std::vector<double>>& points,
                           const std::vector<std::vector<FeatureSamples>>& observed);
+  /// Adds a full-design evaluation of this effect alone at x (one parameter only) as a node
+  /// of its response: for every screened experiment the full design also has (same id), the
+  /// prediction at x becomes the observed change on the fit seeds, in the screening's units
+  /// (divided by the transfer factors learnt so far), with that observation's noise; features
+  /// the full design lacks keep the screening's interpolated value. Between x and the other
+  /// nodes the PCHIP interpolation then follows the full design, so a second search of the
+  /// best x corrects an interpolation bias that the transfer factors cannot (a curved response
+  /// between two screened values). Returns false (nothing added) for an effect with other
+  /// than one parameter, a point off its axis, or no matching experiment.
+  bool add_full_design_point(const ResponseTarget& target, const std::vector<double>& x,
+                             const std::vector<FeatureSamples>& observed);
 
 private:
   struct Axis {
