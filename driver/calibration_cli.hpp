@@ -48,7 +48,7 @@ struct CalibrationArgs {
   int screen_seeds = 2;
   int screen_points = 2;
   bool no_subset = false;
-  int refinements = 2;
+  int refinements = 3;
   int max_refined = 0;
   int max_pairs = 2;
   bool no_pairs = false;

@@ -241,7 +241,7 @@ void add_diagnose_command(CLI::App& app) {
   cmd->add_option("--screen-points", a->screen_points, "Staged: screened values per parameter, 1 or 2 (default 2)");
   cmd->add_flag("--screen-all-pressures", a->no_subset,
                 "Staged: screen every experiment (default: per shape the lowest, a middle and the highest pressure)");
-  cmd->add_option("--refinements", a->refinements, "Staged: full-design evaluations per refined candidate (default 2)");
+  cmd->add_option("--refinements", a->refinements, "Staged: full-design evaluations per refined candidate (default 3)");
   cmd->add_option("--max-refined", a->max_refined, "Staged: refine at most this many candidates (default 0: no limit)");
   cmd->add_flag("--no-pairs", a->no_pairs, "Staged: do not try the best effect plus each other one");
   cmd->add_option("--max-pairs", a->max_pairs, "Staged: refine at most this many pairs (default 2)");

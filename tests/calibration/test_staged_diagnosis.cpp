@@ -195,13 +195,18 @@ TEST_CASE("a run plan lists every stage before the first run", "[unit][calibrati
   CHECK(plan.stages[1].runs == 32);
   CHECK(plan.stages[2].runs == 12);
   CHECK(plan.stages[3].runs == 5 * 2 * 12);
-  // two refined candidates expected (the most expensive: one parameter each), two evaluations each
-  CHECK(plan.stages[4].runs == 2 * 2 * 32);
-  CHECK(plan.stages[4].runs_max == 4 * 2 * 32);  // all four, two evaluations each
+  // two refined candidates expected (the most expensive: one parameter each), R evaluations each
+  const int R = staged().staged.refinements;
+  CHECK(R == 3);
+  CHECK(plan.stages[4].runs == 2 * R * 32);
+  CHECK(plan.stages[4].runs_max == 4 * R * 32);  // all four, R evaluations each
   CHECK(plan.runs <= plan.runs_max);
   CHECK(old.runs > 2 * plan.runs);
   CHECK(plan.core_seconds > 0.0);
   const auto j = to_json(plan);
   for (const char* k : {"runs", "core_hours", "wall_hours", "stages"}) CHECK(j.contains(k));
   CHECK(plan_text(plan).find("screening") != std::string::npos);
+  // One line per stage, however long its note: every stage name starts a line.
+  const std::string text = plan_text(plan);
+  for (const auto& s : plan.stages) CHECK(text.find("\n  " + s.name + " ") != std::string::npos);
 }

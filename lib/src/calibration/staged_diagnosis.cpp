@@ -1007,11 +1007,12 @@ std::string plan_text(const DiagnosisPlan& p) {
   char line[256];
   std::string out = "plan (" + to_string(p.strategy) + " diagnosis, " + std::to_string(p.concurrency) + " runs at a time):\n";
   for (const auto& s : p.stages) {
-    std::snprintf(line, sizeof line, "  %-15s %5d runs%s, %.3f core-h%s, wall %s   %s\n", s.name.c_str(), s.runs,
+    // The note is appended as a string: a fixed buffer cut long notes and their newline.
+    std::snprintf(line, sizeof line, "  %-15s %5d runs%s, %.3f core-h%s, wall %s   ", s.name.c_str(), s.runs,
                   s.runs_max != s.runs ? (" (<= " + std::to_string(s.runs_max) + ")").c_str() : "", s.core_seconds / 3600.0,
                   s.core_seconds_max != s.core_seconds ? (" (<= " + std::to_string(s.core_seconds_max / 3600.0).substr(0, 5) + ")").c_str() : "",
-                  hours(s.wall_seconds).c_str(), s.note.c_str());
-    out += line;
+                  hours(s.wall_seconds).c_str());
+    out += line + s.note + "\n";
   }
   std::snprintf(line, sizeof line, "  total: %d runs (at most %d), %.3f core-hours (at most %.3f), wall %s (at most %s)\n", p.runs,
                 p.runs_max, p.core_seconds / 3600.0, p.core_seconds_max / 3600.0, hours(p.wall_seconds).c_str(),

@@ -56,13 +56,34 @@ def shear_figure(run_dir):
             "youngs_modulus_MPa": r["youngs_modulus_Pa"] / 1e6, "timestep_s": r["timestep_s"]}
 
 
+def print_table(report):
+    print(f"{'clumps':>6} {'granevo shear':>13} {'spheres':>8} {'clumps':>8} {'walls':>8}  (us per sphere-step, CPU)"
+          f"  {'shear/clumps':>12} {'shear/walls':>11} {'clumps/spheres':>14} {'walls/clumps':>12}")
+    for r in report["rows"]:
+        q = r["ratios"]
+        print(f"{r['N']:>6} {r['granevo']['us_per_sphere_step_cpu']:13.3f} {r['spheres']['us_per_sphere_step_cpu']:8.3f} "
+              f"{r['clumps']['us_per_sphere_step_cpu']:8.3f} {r['walls']['us_per_sphere_step_cpu']:8.3f}  {'':24}"
+              f"  {q['shear_over_clumps']:12.2f} {q['shear_over_walls']:11.2f} {q['clumps_over_spheres']:14.2f} "
+              f"{q['walls_over_clumps']:12.2f}")
+    for r in report["rows"]:
+        print(f"  contacts per sphere at N={r['N']}: " +
+              ", ".join(f"{k} {r[k]['contacts_per_sphere']:.2f}" for k in KINDS))
+    print("machine figure (LIGGGHTS us/sphere-step, CPU):", report["machine_figure_before"].get("us_per_sphere_step_cpu"),
+          "->", report["machine_figure_after"].get("us_per_sphere_step_cpu"))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="200,2000")
     ap.add_argument("--steps", type=int, default=4000, help="timed steps of each reference deck")
     ap.add_argument("--granevo-runs", default="", help="N=RUN_DIR,... existing granevo runs to use")
     ap.add_argument("--out", default=os.path.join(ROOT, "scripts", "bench", "dem", "results", "limit.json"))
+    ap.add_argument("--print", action="store_true", help="print the table of an existing --out JSON and exit")
     a = ap.parse_args()
+    if a.print:
+        with open(a.out) as f:
+            print_table(json.load(f))
+        return
     work = os.path.join(ROOT, "build", "bench-cache", "limit")
     os.makedirs(work, exist_ok=True)
     given = dict(kv.split("=", 1) for kv in a.granevo_runs.split(",") if kv)
@@ -70,7 +91,7 @@ def main():
               "timed_steps": a.steps, "machine_figure_before": machine_figure(work), "rows": []}
     for n in [int(s) for s in a.sizes.split(",")]:
         run_dir = given.get(str(n)) or granevo_run(n, work)
-        row = {"clumps": n, "granevo": shear_figure(run_dir)}
+        row = {"N": n, "granevo": shear_figure(run_dir)}
         for kind in KINDS:
             log(f"reference {kind} N={n} ...")
             r = reference.reference_run(kind, run_dir, os.path.join(work, f"ref_{kind}_N{n}"), a.steps)
@@ -92,19 +113,7 @@ def main():
         json.dump(report, f, indent=1)
     if os.path.exists(a.out + ".partial"):
         os.remove(a.out + ".partial")
-    print(f"{'clumps':>6} {'granevo shear':>13} {'spheres':>8} {'clumps':>8} {'walls':>8}   us per sphere-step (CPU)"
-          f"   {'shear/clumps':>12} {'shear/walls':>11} {'clumps/spheres':>14} {'walls/clumps':>12}")
-    for r in report["rows"]:
-        q = r["ratios"]
-        print(f"{r['clumps']:>6} {r['granevo']['us_per_sphere_step_cpu']:13.3f} {r['spheres']['us_per_sphere_step_cpu']:8.3f} "
-              f"{r['clumps']['us_per_sphere_step_cpu']:8.3f} {r['walls']['us_per_sphere_step_cpu']:8.3f}   "
-              f"{'':24}   {q['shear_over_clumps']:12.2f} {q['shear_over_walls']:11.2f} {q['clumps_over_spheres']:14.2f} "
-              f"{q['walls_over_clumps']:12.2f}")
-    for r in report["rows"]:
-        print(f"  contacts per sphere at N={r['clumps']}: " +
-              ", ".join(f"{k} {r[k]['contacts_per_sphere']:.2f}" for k in KINDS))
-    print("machine figure (LIGGGHTS us/sphere-step, CPU):", report["machine_figure_before"].get("us_per_sphere_step_cpu"),
-          "->", report["machine_figure_after"].get("us_per_sphere_step_cpu"))
+    print_table(report)
     print(f"wrote {a.out}")
 
 
