@@ -19,6 +19,18 @@
 #include "granevo/error.hpp"
 #include "staged_diagnosis.hpp"
 
+namespace {
+// GRANEVO_DEBUG_STAGED=1 prints the staged strategy's internals to stderr; any other value is
+// a file they are appended to (for runs whose stderr is captured, as the CLI tests do).
+std::FILE* staged_debug() {
+  const char* v = std::getenv("GRANEVO_DEBUG_STAGED");
+  if (!v || !*v) return nullptr;
+  if (std::string(v) == "1") return stderr;
+  static std::FILE* f = std::fopen(v, "a");
+  return f ? f : stderr;
+}
+}  // namespace
+
 namespace granevo::calibration::detail {
 
 using nlohmann::json;
@@ -463,12 +475,27 @@ struct Staged {
           // beyond its uncertainty.
           if (c.effects.size() != 1 || c.k == 0 || !best[i].ok || !c.responses.front()->usable()) continue;
           const double observed = d.baseline.comparison.misfit.neg2_log_likelihood - best[i].comparison.misfit.neg2_log_likelihood;
+          if (std::FILE* dbg = staged_debug())
+            std::fprintf(dbg, "[staged] %s round %d: noded %d, observed gain %.2f, predicted %.2f +- %.2f\n", c.name.c_str(), round,
+                         static_cast<int>(noded[i]), observed, c.fit.gain, c.fit.gain_sd);
           if (!noded[i] && std::fabs(observed - c.fit.gain) <= std::max(2.0 * c.fit.gain_sd, 0.1 * std::fabs(c.fit.gain) + 2.0)) continue;
           const ResponseFit f = best_response(target, terms(c), o.staged.response);
           x = c.values_at(f.x);
           double moved = 0.0;
           for (std::size_t k = 0; k < x.size(); ++k) moved = std::max(moved, std::fabs(x[k] - xs[i][k]));
-          if (moved < 0.03) continue;
+          // A move of 0.03 of the range is worth an evaluation; so is a smaller one (near a
+          // bound 0.03 of the range can be half the value: k_t/k_n 0.09 for a true 0.06)
+          // where the corrected response expects a gain of more than 2 in -2 ln L over the
+          // last point.
+          bool worth = moved >= 0.03;
+          if (!worth && noded[i] && moved >= 0.005) {
+            const ResponseFit here = predict_response(target, terms(c), {xs[i]}, o.staged.response);
+            worth = f.gain - here.gain > 2.0;
+          }
+          if (std::FILE* dbg = staged_debug())
+            std::fprintf(dbg, "[staged] %s round %d: noded %d, moved %.4f, next %.4f, predicted gain %.2f (observed %.2f)\n",
+                         c.name.c_str(), round, static_cast<int>(noded[i]), moved, x.empty() ? 0.0 : x[0], f.gain, observed);
+          if (!worth) continue;
           c.fit = f;
         }
         xs[i] = x;
@@ -497,6 +524,10 @@ struct Staged {
           // effect then becomes a node in the screening's units of those factors.
           if (!noded[i]) c.own.front()->calibrate_transfer(target, {xs[i]}, {observed});
           if (c.k == 1 && c.own.front()->add_full_design_point(target, xs[i], observed)) noded[i] = 1;
+          if (std::FILE* dbg = staged_debug())
+            std::fprintf(dbg, "[staged] %s evaluated at %.4f: -2 ln L %.2f, node %s, transfer %.3f / %.3f\n", c.name.c_str(),
+                         xs[i].empty() ? 0.0 : xs[i][0], evs[j].comparison.misfit.neg2_log_likelihood, noded[i] ? "added" : "not added",
+                         c.own.front()->transfer(true), c.own.front()->transfer(false));
         }
       }
     }

@@ -135,9 +135,10 @@ struct UnloadReloadSettings {
 
 /// How the platen speed follows from loading.strain_rate_per_s.
 enum class RateRule {
-  /// v = strain_rate_per_s x reference_height_m: one platen speed for every sample size, so a
-  /// compression wave crosses every sample the same number of times per unit of strain and the
-  /// small-strain modulus does not drift with size (docs/triaxial.md, "the rate rule").
+  /// v = strain_rate_per_s x reference_height_m: one platen speed for every sample size. It
+  /// changes the small-strain modulus by at most 1.2 % against strain-rate at 150-2000
+  /// clumps; the modulus's drift with size (58 -> 48 MPa) is a size effect under either rule
+  /// (docs/triaxial.md, "The rate rule and the modulus against sample size").
   PlatenSpeed,
   /// v = strain_rate_per_s x H0 (the sample's own height): the original rule.
   StrainRate,
