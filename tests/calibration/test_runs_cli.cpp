@@ -109,6 +109,9 @@ TEST_CASE("mpirun -np 3 diagnose, killed with SIGKILL and resumed, equals the se
   REQUIRE(::kill(-child, SIGKILL) == 0);
   int status = 0;
   REQUIRE(::waitpid(child, &status, 0) == child);
+  // mpirun is reaped, but a rank of its group may still be dying: read the ledger only when
+  // none is left, or a run it appends in that moment counts as neither killed nor resumed.
+  for (int i = 0; i < 200 && ::kill(-child, 0) == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   const auto first = runs_by_id(job / "runs.jsonl");
   INFO(first.size() << " runs on disk when killed");
   CHECK(first.size() >= kill_at);
