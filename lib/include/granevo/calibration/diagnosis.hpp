@@ -155,8 +155,9 @@ struct StagedOptions {
   /// Full-design evaluations on the fit seeds per refined candidate: the first at the
   /// screening's predicted best, each next one at the prediction corrected by the ones before
   /// (one parameter: every evaluation a node of the response; it stops when the corrected
-  /// optimum moves by less than 0.03 of the range). 3: a curved response (friction) needs
-  /// three to come within 0.01-0.02 of the truth (docs/calibration.md, 7b).
+  /// optimum moves by less than 0.03 of the range, unless the corrected response expects a
+  /// gain). 3: on a curved response screened only at its end, three nodes bring the optimum
+  /// within 0.03 of the range of the truth (test_response.cpp; docs/calibration.md, 7b).
   int refinements = 3;
   /// Refined candidates at most (0: as many as can still change the verdict).
   int max_refined = 0;
