@@ -172,6 +172,24 @@ TEST_CASE("improvements within the noise give 'none resolved' and no winner", "[
   CHECK(s.ranking[0].delta_criterion < 0.0);
   CHECK(to_json(s)["verdict"]["effect"].is_null());
 
+  // A candidate stopped at screening that could gain a little (bound 4 after its charge,
+  // threshold 10): the verdict says how much less noise would decide it.
+  CandidateFit weak = candidate("weak", 1, 0.0, 0.0);
+  weak.screened_out = true;
+  weak.optimistic_gain = 4.0 + std::log(48.0);
+  const Selection w = select_effect(base, {candidate("a", 1, 398.0, 48.0), weak}, rich_coverage());
+  INFO(w.verdict.statement);
+  CHECK(w.verdict.kind == "model_fits_within_noise");
+  bool says = false;
+  for (const auto& r : w.verdict.recommendations)
+    if (r.reason.find("to decide weak (at this design it could gain at most 4") == 0) {
+      says = true;
+      // (10 + ln 48) / (4 + ln 48) = 1.76 less variance; seeds are half of it: about 45 seeds.
+      CHECK(r.measurement == "more_seeds");
+      CHECK(r.reason.find("run about 45 seeds") != std::string::npos);
+    }
+  CHECK(says);
+
   // A base that misses the data with no candidate helping: said so.
   const Selection missing = select_effect(fit(900.0, 550.0), {candidate("a", 1, 899.0, 549.0)}, rich_coverage());
   CHECK(missing.verdict.kind == "no_candidate_explains_misfit");

@@ -638,6 +638,26 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
     v.statement += " Not tested on the full design: " + open->effect + " (its screening bound, " +
                    fmt("%.3g", *open->optimistic_delta) + ", could reach the threshold; " + open->message +
                    "): the verdict is incomplete (diagnose --max-refined / --max-pairs fit more candidates).";
+  // The base model fits within the noise and a candidate stopped at screening could gain
+  // something, only not enough: say how much less noise would let the data decide it (an
+  // effect below the noise of this design, e.g. weak capillary bridges, is not "absent").
+  if (v.kind == "model_fits_within_noise") {
+    const RankedEffect* weak = nullptr;
+    for (const auto& r : s.ranking)
+      if (r.status == "screened_out" && r.effects.size() == 1 && r.optimistic_delta && *r.optimistic_delta > 0.0 &&
+          *r.optimistic_delta < o.resolve_threshold && (!weak || *r.optimistic_delta > *weak->optimistic_delta))
+        weak = &r;
+    if (weak && baseline.n_bins > 0) {
+      const double charge = information_criterion(0.0, weak->n_parameters, baseline.n_bins, o.criterion);
+      std::vector<Recommendation> less_noise;
+      noise_recommendations(less_noise, *weak->optimistic_delta + charge, o.resolve_threshold + charge, baseline);
+      for (auto& r : less_noise)
+        add_unique(v.recommendations,
+                   {r.measurement, "to decide " + weak->effect + " (at this design it could gain at most " +
+                                       fmt("%.3g", *weak->optimistic_delta) + ", below the threshold " +
+                                       fmt("%.3g", o.resolve_threshold) + "): " + r.reason});
+    }
+  }
   return s;
 }
 
