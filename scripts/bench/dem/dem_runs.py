@@ -3,11 +3,13 @@
 seed (in a worker process, niced), cache every finished run in a JSONL file so an interrupted
 benchmark resumes, and summarise replicate statistics.
 
-Used by cost.py, precision.py and landscape.py in this folder; not run directly.
+Used by the benchmarks in this folder (cost, precision, landscape, limit, overhead, fast_rate,
+rate_rule, peer_speed); not run directly.
 """
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -48,6 +50,33 @@ def machine_figure(work_dir, steps=6000):
     return {"deck": "scripts/bench/dem/reference/periodic.in (clumps), 200 triangle trimers, 85 kPa",
             "us_per_sphere_step_cpu": r["us_per_sphere_step_cpu"], "us_per_sphere_step_wall": r["us_per_sphere_step_loop"],
             "timed_steps": steps, "loadavg": loadavg()}
+
+
+def timed(cmd, log_path=None):
+    """Runs cmd to completion (output to log_path, or discarded); returns (wall s, CPU s of the
+    child process tree, return code)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.time()
+    with open(log_path or os.devnull, "w") as out:
+        rc = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT).returncode
+    wall = time.time() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), rc
+
+
+def write_report(path, report, partial=False):
+    """Writes a benchmark's report JSON; partial=True writes PATH.partial (the rows so far, for
+    a benchmark that is stopped), and the final write removes it."""
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    with open(path + ".partial" if partial else path, "w") as f:
+        json.dump(report, f, indent=1)
+    if not partial and os.path.exists(path + ".partial"):
+        os.remove(path + ".partial")
+
+
+def print_machine_figures(report):
+    print("machine figure (LIGGGHTS us/sphere-step, CPU):", report["machine_figure_before"].get("us_per_sphere_step_cpu"),
+          "->", report["machine_figure_after"].get("us_per_sphere_step_cpu"))
 
 
 def run_key(config, seed):

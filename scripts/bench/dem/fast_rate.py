@@ -13,12 +13,12 @@ factor 1 (mean and standard error over seeds). One run at a time under nice, cac
 build/bench-cache/fast_rate/; the machine figure before and after.
 """
 import argparse
-import json
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from dem_runs import ROOT, load_cache, log, machine_figure, provenance, stats, triaxial  # noqa: E402
+from dem_runs import (ROOT, load_cache, log, machine_figure, print_machine_figures, provenance, stats,  # noqa: E402
+                      triaxial, write_report)
 
 
 def main():
@@ -65,9 +65,7 @@ def main():
                 row[q + "_minus_factor1"] = stats(diffs)
             report["rows"].append(row)
     report["machine_figure_after"] = machine_figure(work)
-    os.makedirs(os.path.dirname(a.out), exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(report, f, indent=1)
+    write_report(a.out, report)
 
     def pm(s):
         if s["mean"] is None:
@@ -79,8 +77,7 @@ def main():
         print(f"{r['clumps']:6d} {r['factor']:6g} {r['core_seconds']['mean']:7.1f} {r['modulus_MPa']['mean']:15.2f} "
               f"{pm(r['peak_deviator_kPa_minus_factor1']):>16} {pm(r['strain_at_peak_pct_minus_factor1']):>18} "
               f"{pm(r['final_volumetric_strain_pct_minus_factor1']):>16}")
-    print("machine figure (LIGGGHTS us/sphere-step, CPU):", report["machine_figure_before"].get("us_per_sphere_step_cpu"),
-          "->", report["machine_figure_after"].get("us_per_sphere_step_cpu"))
+    print_machine_figures(report)
     print(f"wrote {a.out}")
 
 

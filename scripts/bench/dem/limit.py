@@ -23,24 +23,22 @@ process at a time, niced; the machine figure (dem_runs.machine_figure) before an
 import argparse
 import json
 import os
-import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import reference  # noqa: E402
-from dem_runs import GRANEVO, ROOT, loadavg, log, machine_figure, provenance  # noqa: E402
+from dem_runs import (ROOT, load_cache, loadavg, log, machine_figure, print_machine_figures,  # noqa: E402
+                      provenance, triaxial, write_report)
 
 KINDS = ("spheres", "clumps", "walls")
 
 
 def granevo_run(n, work):
-    out = os.path.join(work, f"granevo_N{n}_s1")
-    if not os.path.exists(os.path.join(out, "result.json")):
-        cmd = ["nice", "-n", "10", GRANEVO, "triaxial", "--shape", "tri", "--particles", str(n), "--seed", "1",
-               "--json", "--no-plot", "--out", out]
-        log(f"granevo N={n} ...")
-        subprocess.run(cmd, capture_output=True, text=True)
-    return out
+    """granevo's full default test at n clumps, seed 1 (cached like every DEM benchmark run);
+    returns its run folder."""
+    cache_path = os.path.join(work, "runs.jsonl")
+    r = triaxial({"shape": "tri", "particles": n, "set": {}}, 1, work, load_cache(cache_path), cache_path)
+    return r["run_dir"]
 
 
 def shear_figure(run_dir):
@@ -68,8 +66,7 @@ def print_table(report):
     for r in report["rows"]:
         print(f"  contacts per sphere at N={r['N']}: " +
               ", ".join(f"{k} {r[k]['contacts_per_sphere']:.2f}" for k in KINDS))
-    print("machine figure (LIGGGHTS us/sphere-step, CPU):", report["machine_figure_before"].get("us_per_sphere_step_cpu"),
-          "->", report["machine_figure_after"].get("us_per_sphere_step_cpu"))
+    print_machine_figures(report)
 
 
 def main():
@@ -95,6 +92,9 @@ def main():
         for kind in KINDS:
             log(f"reference {kind} N={n} ...")
             r = reference.reference_run(kind, run_dir, os.path.join(work, f"ref_{kind}_N{n}"), a.steps)
+            if r["us_per_sphere_step_cpu"] is None:
+                sys.exit(f"limit.py: the {kind} reference's timed run at N={n} was too short to time (its CPU time is "
+                         f"read every 50 ms): raise --steps (now {a.steps})")
             row[kind] = {k: r[k] for k in ("us_per_sphere_step_cpu", "us_per_sphere_step_loop", "contacts_per_sphere",
                                            "pressure_Pa", "target_pressure_Pa", "radius_over_R", "max_overlap_ratio",
                                            "timed_cpu_seconds", "spheres", "atoms")}
@@ -105,14 +105,9 @@ def main():
                          "clumps_over_spheres": row["clumps"]["us_per_sphere_step_cpu"] / row["spheres"]["us_per_sphere_step_cpu"],
                          "walls_over_clumps": row["walls"]["us_per_sphere_step_cpu"] / row["clumps"]["us_per_sphere_step_cpu"]}
         report["rows"].append(row)
-        with open(a.out + ".partial", "w") as f:
-            json.dump(report, f, indent=1)
+        write_report(a.out, report, partial=True)
     report["machine_figure_after"] = machine_figure(work)
-    os.makedirs(os.path.dirname(a.out), exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(report, f, indent=1)
-    if os.path.exists(a.out + ".partial"):
-        os.remove(a.out + ".partial")
+    write_report(a.out, report)
     print_table(report)
     print(f"wrote {a.out}")
 

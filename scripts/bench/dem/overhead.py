@@ -24,14 +24,12 @@ The machine figure (dem_runs.machine_figure) is measured before and after.
 import argparse
 import json
 import os
-import resource
 import shutil
-import subprocess
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from dem_runs import GRANEVO, ROOT, log, loadavg, loop_seconds, machine_figure, provenance  # noqa: E402
+from dem_runs import (GRANEVO, ROOT, log, loadavg, loop_seconds, machine_figure, print_machine_figures,  # noqa: E402
+                      provenance, timed, write_report)
 
 PROTOCOLS = {"full (to 4 %)": [], "fitness (--fitness)": ["--fitness"]}
 MODES = {"fresh worker (before)": ["--fresh-worker"], "reused worker (after)": []}
@@ -41,12 +39,7 @@ def run_cell(n, seeds, proto_args, mode_args, out):
     shutil.rmtree(out, ignore_errors=True)
     cmd = ["nice", "-n", "10", GRANEVO, "triaxial", "--shape", "tri", "--particles", str(n), "--seeds", str(seeds),
            "--json", "--no-plot", "--out", out] + proto_args + mode_args
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.time()
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    wall = time.time() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    wall, cpu, rc = timed(cmd, out + ".log")
     per = []
     for s in range(1, seeds + 1):
         d = os.path.join(out, f"seed_{s}") if seeds > 1 else out
@@ -59,7 +52,7 @@ def run_cell(n, seeds, proto_args, mode_args, out):
     loop = sum(x["loop_s"] or 0 for x in per)
     run_core = sum(x["run_core_s"] or 0 for x in per)
     later = per[1:]
-    cell = {"clumps": n, "seeds": seeds, "rc": p.returncode, "wall_s": wall, "cpu_s": cpu, "loop_s": loop,
+    cell = {"clumps": n, "seeds": seeds, "rc": rc, "wall_s": wall, "cpu_s": cpu, "loop_s": loop,
             "run_core_s": run_core, "overhead_wall": wall / loop - 1 if loop else None,
             "overhead_cpu": cpu / run_core - 1 if run_core else None, "per_seed": per}
     if later:
@@ -95,13 +88,9 @@ def main():
                 cell.update({"protocol": pname, "mode": mname, "loadavg_after": loadavg()})
                 report["rows"].append(cell)
                 log(f"  overhead wall {100 * cell['overhead_wall']:.1f} %, cpu {100 * cell['overhead_cpu']:.1f} %")
-                with open(a.out + ".partial", "w") as f:
-                    json.dump(report, f, indent=1)
+                write_report(a.out, report, partial=True)
     report["machine_figure_after"] = machine_figure(work)
-    with open(a.out, "w") as f:
-        json.dump(report, f, indent=1)
-    if os.path.exists(a.out + ".partial"):
-        os.remove(a.out + ".partial")
+    write_report(a.out, report)
     print(f"{'protocol':20s} {'clumps':>6s} {'mode':24s} {'seeds':>5s} {'wall s':>7s} {'loop s':>7s} {'ovh wall':>8s} "
           f"{'ovh cpu':>8s} {'per eval wall':>13s} {'per eval cpu':>12s}")
     for r in report["rows"]:
@@ -110,8 +99,7 @@ def main():
         print(f"{r['protocol']:20s} {r['clumps']:6d} {r['mode']:24s} {r['seeds']:5d} {r['wall_s']:7.1f} {r['loop_s']:7.1f} "
               f"{100 * r['overhead_wall']:7.1f}% {100 * r['overhead_cpu']:7.1f}% "
               f"{(100 * pe if pe is not None else float('nan')):12.1f}% {(100 * pc if pc is not None else float('nan')):11.1f}%")
-    print("machine figure (LIGGGHTS us/sphere-step, CPU):", report["machine_figure_before"].get("us_per_sphere_step_cpu"),
-          "->", report["machine_figure_after"].get("us_per_sphere_step_cpu"))
+    print_machine_figures(report)
     print(f"wrote {a.out}")
 
 

@@ -19,28 +19,13 @@ build/bench-cache/peer_speed/runs.jsonl (rerun to resume; --fresh to discard).
 import argparse
 import json
 import os
-import resource
 import shutil
-import subprocess
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from dem_runs import GRANEVO, ROOT, loadavg, machine_figure, provenance  # noqa: E402
+from dem_runs import GRANEVO, ROOT, loadavg, machine_figure, print_machine_figures, provenance, timed  # noqa: E402
 
 PEER = os.environ.get("YADE_PEER", os.path.abspath(os.path.join(ROOT, "..", "shared", "peers", "yade", "triax_clumps.py")))
-
-
-def timed(cmd, log_path):
-    """Runs cmd to completion; returns (wall s, child CPU s, return code)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.time()
-    with open(log_path, "w") as log:
-        rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
-    wall = time.time() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu, rc
 
 
 def run_granevo(n, seed, work):
@@ -137,8 +122,7 @@ def main():
     print(f"{'N':>6} {'granevo core-s':>15} {'YADE core-s':>12} {'YADE/granevo':>13}")
     for n, s in summary.items():
         print(f"{n:>6} {s['granevo_cpu_s_mean']:15.1f} {s['yade_cpu_s_mean']:12.1f} {s['ratio_cpu_of_totals']:13.2f}")
-    print("machine figure (LIGGGHTS us/sphere-step, CPU):", report["machine_figure_before"].get("us_per_sphere_step_cpu"),
-          "->", report["machine_figure_after"].get("us_per_sphere_step_cpu"))
+    print_machine_figures(report)
     print(f"wrote {a.out}")
 
 
