@@ -44,13 +44,14 @@ struct CalibrationArgs {
   std::string strategy = "staged";
   bool estimate = false;
   bool json = false;
-  double screen_fraction = 1.0 / 3.0;
-  int screen_seeds = 2;
-  int screen_points = 2;
+  // The staged strategy's defaults are the library's (calibration::StagedOptions).
+  double screen_fraction = calibration::StagedOptions{}.screening.particle_fraction;
+  int screen_seeds = calibration::StagedOptions{}.screening.seeds;
+  int screen_points = calibration::StagedOptions{}.screening.points;
   bool no_subset = false;
-  int refinements = 3;
-  int max_refined = 0;
-  int max_pairs = 2;
+  int refinements = calibration::StagedOptions{}.refinements;
+  int max_refined = calibration::StagedOptions{}.max_refined;
+  int max_pairs = calibration::StagedOptions{}.max_pairs;
   bool no_pairs = false;
   /// Set by run_calibration_command: threads (--jobs) or the MPI ranks.
   runs::Scheduler* scheduler = nullptr;

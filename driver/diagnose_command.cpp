@@ -237,14 +237,15 @@ void add_diagnose_command(CLI::App& app) {
   cmd->add_flag("--json", a->json, "With --estimate: the plan as JSON");
   cmd->add_option("--screen-fraction", a->screen_fraction,
                   "Staged: screening packings have this fraction of each experiment's particles (default 1/3, at least 64)");
-  cmd->add_option("--screen-seeds", a->screen_seeds, "Staged: seeds per screening evaluation (default 2)");
-  cmd->add_option("--screen-points", a->screen_points, "Staged: screened values per parameter, 1 or 2 (default 2)");
+  cmd->add_option("--screen-seeds", a->screen_seeds, "Staged: seeds per screening evaluation (default " + std::to_string(a->screen_seeds) + ")");
+  cmd->add_option("--screen-points", a->screen_points, "Staged: screened values per parameter, 1 or 2 (default " + std::to_string(a->screen_points) + ")");
   cmd->add_flag("--screen-all-pressures", a->no_subset,
                 "Staged: screen every experiment (default: per shape the lowest, a middle and the highest pressure)");
-  cmd->add_option("--refinements", a->refinements, "Staged: full-design evaluations per refined candidate (default 3)");
+  cmd->add_option("--refinements", a->refinements, "Staged: full-design evaluations per refined candidate (default " +
+                      std::to_string(a->refinements) + ")");
   cmd->add_option("--max-refined", a->max_refined, "Staged: refine at most this many candidates (default 0: no limit)");
   cmd->add_flag("--no-pairs", a->no_pairs, "Staged: do not try the best effect plus each other one");
-  cmd->add_option("--max-pairs", a->max_pairs, "Staged: refine at most this many pairs (default 2)");
+  cmd->add_option("--max-pairs", a->max_pairs, "Staged: refine at most this many pairs (default " + std::to_string(a->max_pairs) + ")");
   cmd->add_option("--validation-seeds", a->validation_seeds,
                   "Held-out seeds on which the fitted candidates are judged (default: as many as --seeds; 0: judge on the "
                   "fitting seeds)");
