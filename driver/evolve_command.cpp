@@ -72,18 +72,22 @@ int run_campaign(const std::function<Campaign()>& open, bool quiet) {
   std::optional<Campaign> c;
   std::string error, setup;
   if (session.rank() == 0) {
+    // Rank 0 prints a bad input's error itself, before the other ranks learn of it: once one
+    // rank exits non-zero mpirun may kill the rest, and a message printed later (after the
+    // exception unwound to main) could be lost. Exit codes are those of main: 3 unreadable, 2 bad.
     try {
       c.emplace(open());
       setup = nlohmann::json{{"config", c->config().to_json()}, {"dir", c->directory().string()}}.dump();
+    } catch (const io::IoError& e) {
+      error = "3";
+      std::cerr << "granevo: error: " << e.what() << std::endl;
     } catch (const std::exception& e) {
-      error = e.what();
+      error = "2";
+      std::cerr << "granevo: error: " << e.what() << std::endl;
     }
   }
   error = session.broadcast(error);
-  if (!error.empty()) {
-    if (session.rank() == 0) throw InputError(error);
-    return 2;
-  }
+  if (!error.empty()) return std::stoi(error);
   const auto setup_json = nlohmann::json::parse(session.broadcast(setup));
   const auto config = campaign::CampaignConfig::from_json(setup_json["config"], "");
   const fs::path dir = setup_json["dir"].get<std::string>();

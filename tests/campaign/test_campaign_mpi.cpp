@@ -50,6 +50,7 @@ TEST_CASE("under mpirun the campaign gives the serial result, every task once", 
   CHECK(io::read_json(base / "mpi" / "best.json")["angles"] == io::read_json(base / "serial" / "best.json")["angles"]);
   // A configuration error under mpirun is one clear message and a non-zero exit on every rank.
   const auto bad = testing::run_cli({"evolve", (base / "missing.json").string(), "--out", (base / "x").string()}, kMpirun);
+  INFO("the bad-input run printed: " << bad.err);
   CHECK(bad.exit_code != 0);
   CHECK(bad.err.find("cannot read") != std::string::npos);
   fs::remove_all(base);
