@@ -3,12 +3,19 @@
 
     /usr/bin/python3 scripts/bench/calibration/preparation.py                    # the YADE peer dataset
     /usr/bin/python3 scripts/bench/calibration/preparation.py --dataset DIR --seeds 4
+    # issue 13's accuracy table: the phi reached on 8 fresh seeds (3..10) per experiment, the
+    # curves cut at 0.2 % strain (phi is the state at the start of shear), YADE's looser targets:
+    /usr/bin/python3 scripts/bench/calibration/preparation.py --seeds 10 --strain-limit 0.002 \
+        --max-packing-friction 0.6 --skip-stock --json scripts/bench/calibration/results/preparation_accuracy.json
 
 Runs `granevo compare DATASET` twice with the same seeds, first with the stock preparation (packing
 friction 0.1), then with --match-packing (the packing friction searched per experiment on probe seeds 1
 and 2, docs/calibration.md "Sample preparation"), keeping every run folder; reads each run's packing
 fraction, cost and steps from its result.json and writes, per experiment: the target (the dataset's
-initial_packing_fraction), the phi reached by every run (seeds 3.. are not the probes' packings), the
+initial_packing_fraction), the phi reached by every run and by the fresh runs alone (seeds 3..: seeds
+1 and 2 are the probes' own packings, so their phi is not an independent check), with the fresh
+runs' standard error and whether the target lies within 0.005 of their mean (and of its 2-sigma
+interval), the
 packing friction it took, the probes, and the extra cost per run (the probes' core-seconds shared by the
 runs of one evaluation, and as a fraction of a run's own cost). Also the two comparisons' errors (before /
 after matching), the load average before and after, the commit, and a machine reference measured in the
@@ -40,9 +47,11 @@ def commit():
         return "unknown"
 
 
-def run_compare(granevo, dataset, out, seeds, factor, match, jobs):
+def run_compare(granevo, dataset, out, seeds, factor, match, jobs, model=None):
     cmd = [granevo, "compare", dataset, "--out", out, "--seeds", str(seeds), "--measured-sample-factor", str(factor),
            "--jobs", str(jobs), "--keep-runs", "--no-plot"]
+    if model:
+        cmd += ["--model", model]
     if match:
         cmd.append("--match-packing")
     t0 = time.time()
@@ -66,6 +75,23 @@ def runs_of(out):
     return runs, probes
 
 
+def cut_dataset(dataset, out, strain_limit):
+    """A copy of DATASET whose curves stop at STRAIN_LIMIT (the manifest unchanged): the initial
+    packing fraction is the state at the start of shear, so the rest of the curve only costs."""
+    os.makedirs(out, exist_ok=True)
+    manifest = json.load(open(os.path.join(dataset, "manifest.json")))
+    for e in manifest["experiments"]:
+        with open(os.path.join(dataset, e["file"])) as f:
+            lines = f.read().splitlines()
+        kept = [lines[0]] + [l for l in lines[1:] if l.strip() and float(l.split(",")[0]) <= strain_limit + 1e-12]
+        with open(os.path.join(out, e["file"]), "w") as f:
+            f.write("\n".join(kept) + "\n")
+    manifest["description"] = manifest.get("description", "") + " (cut at %g axial strain by preparation.py)" % strain_limit
+    with open(os.path.join(out, "manifest.json"), "w") as f:
+        json.dump(manifest, f, indent=1)
+    return out
+
+
 def mean(v):
     return sum(v) / len(v) if v else float("nan")
 
@@ -85,17 +111,35 @@ def main():
     p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--measured-sample-factor", type=float, default=0.5)
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--strain-limit", type=float, default=None,
+                   help="cut the dataset's curves at this axial strain (the preparation only needs the start)")
+    p.add_argument("--max-packing-friction", type=float, default=None,
+                   help="model.preparation.max_packing_friction (the default range ends at the grains' friction)")
+    p.add_argument("--skip-stock", action="store_true", help="run only the matched comparison")
     p.add_argument("--json", default=os.path.join(ROOT, "scripts", "bench", "calibration", "results", "preparation.json"))
     a = p.parse_args()
     load_before = loadavg()
     results = {"commit": commit(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "dataset": os.path.relpath(a.dataset, ROOT),
                "seeds": a.seeds, "measured_sample_factor": a.measured_sample_factor, "load_average_before": load_before}
+    dataset = a.dataset
+    if a.strain_limit is not None:
+        dataset = cut_dataset(a.dataset, os.path.join(a.out, "dataset"), a.strain_limit)
+        results["strain_limit"] = a.strain_limit
+    model = None
+    if a.max_packing_friction is not None:
+        model = os.path.join(a.out, "model.json")
+        os.makedirs(a.out, exist_ok=True)
+        with open(model, "w") as f:
+            json.dump({"preparation": {"max_packing_friction": a.max_packing_friction}}, f)
+        results["max_packing_friction"] = a.max_packing_friction
     outs = {}
     for label, match in (("stock", False), ("matched", True)):
+        if label == "stock" and a.skip_stock:
+            continue
         out = os.path.join(a.out, label)
         subprocess.run(["rm", "-rf", out])
         print("[preparation] granevo compare (%s)" % label, file=sys.stderr)
-        stdout, wall = run_compare(a.granevo, a.dataset, out, a.seeds, a.measured_sample_factor, match, a.jobs)
+        stdout, wall = run_compare(a.granevo, dataset, out, a.seeds, a.measured_sample_factor, match, a.jobs, model)
         comparison = json.load(open(os.path.join(out, "comparison.json")))
         runs, probes = runs_of(out)
         outs[label] = dict(out=out, stdout=stdout, wall=wall, comparison=comparison, runs=runs, probes=probes)
@@ -109,11 +153,15 @@ def main():
                 if r.get("steps") and r.get("spheres"):
                     us.append(1e6 * r["core_seconds"] / (r["steps"] * r["spheres"]))
     experiments = []
-    stock_prep = {e["id"]: e for e in outs["stock"]["comparison"]["preparation"]["experiments"]}
+    stock_prep = {e["id"]: e for e in outs["stock"]["comparison"]["preparation"]["experiments"]} if "stock" in outs else {}
     for e in outs["matched"]["comparison"]["preparation"]["experiments"]:
         eid = e["id"]
         runs = outs["matched"]["runs"].get(eid, [])
         phis = [r["packing_fraction"] for r in runs if r.get("status") == "ok"]
+        # Seeds 1 and 2 are the probes' packings; the others are independent draws at the friction found.
+        probe_seeds = {r.get("seed") for r in outs["matched"]["probes"].get(eid, [])}
+        fresh = [r["packing_fraction"] for r in runs if r.get("status") == "ok" and r.get("seed") not in probe_seeds]
+        fresh_mean, fresh_se = mean(fresh), sd(fresh) / math.sqrt(len(fresh)) if len(fresh) >= 2 else float("nan")
         run_core = [r["core_seconds"] for r in runs if r.get("status") == "ok"]
         probe_core = e.get("probe_core_seconds") or 0.0
         stock = stock_prep.get(eid, {})
@@ -127,6 +175,13 @@ def main():
             "achieved_per_run": e.get("simulated_per_run"),
             "abs_error": abs(achieved - e["measured"]) if e.get("measured") is not None else None,
             "within_0.005": abs(achieved - e["measured"]) <= 0.005 if e.get("measured") is not None else None,
+            "fresh_runs": len(fresh),
+            "fresh_mean": fresh_mean,
+            "fresh_se": fresh_se,
+            "fresh_error": fresh_mean - e["measured"] if fresh and e.get("measured") is not None else None,
+            "fresh_within_0.005": abs(fresh_mean - e["measured"]) <= 0.005 if fresh and e.get("measured") is not None else None,
+            "fresh_2se_interval_within_0.005": (abs(fresh_mean - e["measured"]) + 2 * fresh_se <= 0.005)
+            if len(fresh) >= 2 and e.get("measured") is not None else None,
             "packing_friction": e.get("packing_friction"),
             "status": e.get("status"),
             "message": e.get("message"),
@@ -149,20 +204,23 @@ def main():
         "wall_seconds": {k: outs[k]["wall"] for k in outs},
         "core_seconds": {k: outs[k]["comparison"].get("core_seconds") for k in outs},
         "experiments": experiments,
-        "compare_stock": summary(outs["stock"]["comparison"]),
+        "compare_stock": summary(outs["stock"]["comparison"]) if "stock" in outs else None,
         "compare_matched": summary(outs["matched"]["comparison"]),
-        "stdout_stock": outs["stock"]["stdout"],
+        "stdout_stock": outs["stock"]["stdout"] if "stock" in outs else None,
         "stdout_matched": outs["matched"]["stdout"],
     })
     os.makedirs(os.path.dirname(a.json), exist_ok=True)
     with open(a.json, "w") as f:
         json.dump(results, f, indent=1)
         f.write("\n")
-    print("| experiment | target | stock | achieved (mean +- sd) | packing friction | probes | extra core-s per run |")
+    print("| experiment | target | stock | achieved, all runs (mean +- sd) | fresh seeds: mean +- se (n) | error | packing friction "
+          "| probes | extra core-s per run |")
     for x in experiments:
-        print("| %s | %.4f | %.4f | %.4f +- %.4f | %.3f | %s | %.1f (%.0f %%) |" % (
+        print("| %s | %.4f | %.4f | %.4f +- %.4f | %.4f +- %.4f (%d) | %+.4f | %.3f | %s | %.1f (%.0f %%) |" % (
             x["id"], x["target"], x["stock_packing_fraction"] or float("nan"), x["achieved_mean"], x["achieved_sd"],
-            x["packing_friction"], x["probes"], x["extra_core_seconds_per_run"], 100 * (x["extra_cost_fraction_per_run"] or 0)))
+            x["fresh_mean"], x["fresh_se"], x["fresh_runs"], x["fresh_error"] if x["fresh_error"] is not None else float("nan"),
+            x["packing_friction"] or float("nan"), x["probes"], x["extra_core_seconds_per_run"],
+            100 * (x["extra_cost_fraction_per_run"] or 0)))
     print("wrote", a.json)
 
 

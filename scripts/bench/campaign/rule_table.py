@@ -100,6 +100,39 @@ def remeasure(shape, runs, key):
     return {"status": "failed", "message": "too long even for 600 clumps", "runs": [], "particles": 600}
 
 
+def centre_drift(out):
+    """The search distribution's centre generation by generation (centres.jsonl; a generation
+    redone after a kill keeps its last line): its shape descriptors, sigma, and the first
+    generation from which the centre's radius of gyration stays within 2 % and its contact count
+    stays equal to the final centre's (the centre "stops drifting" there)."""
+    path = os.path.join(out, "centres.jsonl")
+    if not os.path.exists(path):
+        return None
+    by_gen = {}
+    for line in open(path):
+        if line.strip():
+            c = json.loads(line)
+            by_gen[c["generation"]] = c
+    gens = [by_gen[g] for g in sorted(by_gen)]
+    if not gens:
+        return None
+    track = [{"generation": c["generation"], "simulations": c["simulations"], "sigma": c["sigma"],
+              "radius_of_gyration": c["mean_descriptors"]["radius_of_gyration"],
+              "aspect_ratio": c["mean_descriptors"]["aspect_ratio"], "contacts": c["mean_descriptors"]["contacts"]}
+             for c in gens]
+    final = track[-1]
+    settled = final["generation"]
+    for t in reversed(track):
+        if abs(t["radius_of_gyration"] - final["radius_of_gyration"]) <= 0.02 * final["radius_of_gyration"] and \
+                t["contacts"] == final["contacts"]:
+            settled = t["generation"]
+        else:
+            break
+    return {"generations": len(track), "settled_from_generation": settled,
+            "settled_share_of_simulations": 1.0 - next(t["simulations"] for t in track if t["generation"] == settled) /
+            max(1, final["simulations"]), "final_angles": gens[-1]["mean_evaluated_angles"], "track": track}
+
+
 def values_of(result):
     vals = [r.get("youngs_modulus_Pa") for r in result.get("runs", []) if r.get("status") == "ok"]
     return [v for v in vals if v is not None and math.isfinite(v)]
@@ -180,11 +213,15 @@ def markdown(table):
                          f"{r['contacts']} | {r['aspect_ratio']:.2f} | {val}{clumps} | {diff} |")
     lines.append("")
     lines.append("| campaign | commit | evaluations | simulations | core-hours (search + final stage) | final-stage winner | "
-                 "P(winner better than runner-up) |")
-    lines.append("|---|---|---|---|---|---|---|")
+                 "P(winner better than runner-up) | centre settled (Rg within 2 %, same contacts) |")
+    lines.append("|---|---|---|---|---|---|---|---|")
     for name, c in sorted(table["campaigns"].items()):
+        cd = c.get("centre")
+        settled = "-" if not cd else (f"from generation {cd['settled_from_generation']} of {cd['generations']} "
+                                      f"(last {100 * cd['settled_share_of_simulations']:.0f} % of the search)")
         lines.append(f"| {name} | {c.get('commit', '?')} | {c['evaluations']} | {c['simulations']} | "
-                     f"{c['core_hours']:.3f} | {c['winner']} | {c['probability']:.2f} (shrunk {c['probability_shrunk']:.2f}) |")
+                     f"{c['core_hours']:.3f} | {c['winner']} | {c['probability']:.2f} (shrunk {c['probability_shrunk']:.2f}) | "
+                     f"{settled} |")
     return "\n".join(lines) + "\n"
 
 
@@ -232,6 +269,7 @@ def main():
                            "core_hours": summary["core_hours"], "evaluations": summary["evaluations"],
                            "simulations": sims, "termination": summary["termination"],
                            "commit": table["campaigns"].get(name, {}).get("commit", commit)}
+        campaigns[name]["centre"] = centre_drift(out)
         table["campaigns"][name] = campaigns[name]
     # The shapes of every n touched: rod, the rule's, the evolved ones.
     ns = sorted({ROWS[r][1] for r in rows})
