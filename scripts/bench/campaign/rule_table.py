@@ -289,7 +289,8 @@ def main():
             jobs.append((n, s))
     with ThreadPoolExecutor(max_workers=2) as pool:  # two LIGGGHTS processes at once
         results = list(pool.map(lambda job: remeasure(job[1], args.runs, job[1]["key"]), jobs))
-    table["by_n"] = {}
+    for n in ns:  # only the n of the rows run now: the others' rows stay
+        table["by_n"].pop(str(n), None)
     for (n, s), result in zip(jobs, results):
         vals = values_of(result)
         mean, se = stats(vals)
