@@ -128,9 +128,11 @@ def centre_drift(out):
             settled = t["generation"]
         else:
             break
+    # `simulations` in centres.jsonl counts one generation's packings, so the share is by generation.
+    settled_gens = sum(1 for t in track if t["generation"] >= settled)
     return {"generations": len(track), "settled_from_generation": settled,
-            "settled_share_of_simulations": 1.0 - next(t["simulations"] for t in track if t["generation"] == settled) /
-            max(1, final["simulations"]), "final_angles": gens[-1]["mean_evaluated_angles"], "track": track}
+            "settled_share_of_simulations": settled_gens / len(track), "final_angles": gens[-1]["mean_evaluated_angles"],
+            "track": track}
 
 
 def values_of(result):
@@ -218,7 +220,7 @@ def markdown(table):
     for name, c in sorted(table["campaigns"].items()):
         cd = c.get("centre")
         settled = "-" if not cd else (f"from generation {cd['settled_from_generation']} of {cd['generations']} "
-                                      f"(last {100 * cd['settled_share_of_simulations']:.0f} % of the search)")
+                                      f"(the last {100 * cd['settled_share_of_simulations']:.0f} % of its generations)")
         lines.append(f"| {name} | {c.get('commit', '?')} | {c['evaluations']} | {c['simulations']} | "
                      f"{c['core_hours']:.3f} | {c['winner']} | {c['probability']:.2f} (shrunk {c['probability_shrunk']:.2f}) | "
                      f"{settled} |")
