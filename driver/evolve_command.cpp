@@ -78,11 +78,8 @@ int run_campaign(const std::function<Campaign()>& open, bool quiet) {
     try {
       c.emplace(open());
       setup = nlohmann::json{{"config", c->config().to_json()}, {"dir", c->directory().string()}}.dump();
-    } catch (const io::IoError& e) {
-      error = "3";
-      std::cerr << "granevo: error: " << e.what() << std::endl;
     } catch (const std::exception& e) {
-      error = "2";
+      error = dynamic_cast<const io::IoError*>(&e) ? "3" : "2";
       std::cerr << "granevo: error: " << e.what() << std::endl;
     }
   }
