@@ -313,3 +313,71 @@ TEST_CASE("shapes in words", "[unit][calibration]") {
   CHECK(shape_words(geometry::build_cluster(geometry::named_shape("sphere"), 0.0025)) == "spheres");
   CHECK(shape_words(geometry::build_cluster(geometry::named_shape("trimer:120"), 0.0025)) == "trimers (bond angle 120 deg)");
 }
+
+TEST_CASE("two probe seeds that agree by chance do not end the search: the seeds' scatter has a floor", "[unit][calibration]") {
+  // The start probe lands 0.0019 from the target and its two seeds agree to 1e-4: its own
+  // scatter says it is exact, the floor (0.003 per packing, 0.0021 for two) says it is not,
+  // so the search brackets and answers with the line through its probes.
+  const double target = true_phi(0.1) - 0.0019;
+  auto packing = [&](double mu) {
+    PackingProbe p;
+    p.friction = mu;
+    p.packing_fractions = {true_phi(mu) + 0.00005, true_phi(mu) - 0.00005};
+    return p;
+  };
+  PreparationOptions trusting;
+  trusting.seed_sd_floor = 0.0;
+  const PreparationResult stopped = find_packing_friction(target, 0.1, 0.0, 0.6, trusting, packing);
+  CHECK(stopped.new_probes == 1);
+  CHECK(stopped.friction == Approx(0.1));
+  const PreparationResult r = find_packing_friction(target, 0.1, 0.0, 0.6, PreparationOptions{}, packing);
+  CHECK(r.new_probes > 1);
+  CHECK(r.status == "matched");
+  CHECK(std::fabs(true_phi(r.friction) - target) < 0.0005);
+}
+
+TEST_CASE("at the measured 300-clump seed scatter the search ends beyond 0.005 of its target rarely", "[unit][calibration]") {
+  // 2000 searches, phi per packing scattering by 0.0031 (300 triangle trimers, fresh seeds;
+  // docs/calibration.md), 2 probe seeds, targets across the reachable range. Without the floor
+  // 1.0 % of the searches end beyond 0.005 (a probe whose two seeds agree by chance ends it);
+  // with it 0.15 %, for 13 % more probes (3.75 instead of 3.3).
+  std::uint64_t state = 987654321;
+  auto gauss = [&] {
+    auto u = [&] {
+      state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+      return (static_cast<double>(state >> 11) + 0.5) * 0x1.0p-53;
+    };
+    return std::sqrt(-2.0 * std::log(u())) * std::cos(2.0 * M_PI * u());
+  };
+  auto tail = [&](const PreparationOptions& o, double& probes) {
+    state = 987654321;
+    int n = 0, beyond = 0;
+    probes = 0.0;
+    for (int trial = 0; trial < 2000; ++trial) {
+      const double target = 0.46 + 0.07 * (trial % 71) / 70.0;
+      auto noisy = [&](double mu) {
+        PackingProbe p;
+        p.friction = mu;
+        for (int k = 0; k < 2; ++k) p.packing_fractions.push_back(true_phi(mu) + 0.0031 * gauss());
+        return p;
+      };
+      const PreparationResult r = find_packing_friction(target, 0.1, 0.0, 0.6, o, noisy);
+      REQUIRE(r.usable());
+      ++n;
+      probes += r.new_probes;
+      beyond += std::fabs(true_phi(r.friction) - target) > 0.005;
+    }
+    probes /= n;
+    return static_cast<double>(beyond) / n;
+  };
+  PreparationOptions trusting;
+  trusting.seed_sd_floor = 0.0;
+  double probes_trusting = 0.0, probes = 0.0;
+  const double before = tail(trusting, probes_trusting);
+  const double after = tail(PreparationOptions{}, probes);
+  WARN("beyond 0.005: " << before << " without the floor (" << probes_trusting << " probes), " << after << " with it (" << probes
+                        << " probes)");
+  CHECK(after < before);
+  CHECK(after < 0.005);
+  CHECK(probes < 1.25 * probes_trusting);
+}

@@ -84,6 +84,8 @@ void PreparationOptions::validate(const std::string& where) const {
     throw InputError(where + ".probe_seeds", "must hold 1 to 16 seeds", std::to_string(probe_seeds.size()));
   if (!(default_slope < 0.0)) throw InputError(where + ".default_slope", "must be < 0 (phi falls with friction)", to_message(default_slope));
   if (!(min_friction_step > 0.0)) throw InputError(where + ".min_friction_step", "must be > 0", to_message(min_friction_step));
+  if (!(seed_sd_floor >= 0.0 && seed_sd_floor < 0.05))
+    throw InputError(where + ".seed_sd_floor", "must be in [0, 0.05) (packing fraction)", to_message(seed_sd_floor));
 }
 
 // ------------------------------------------------------------------------------------------
@@ -207,8 +209,13 @@ void PackingFrictionSearch::decide() {
   auto at_probe = [&](const std::string& status, const PackingProbe* p, const std::string& message = {}) {
     finish(status, p->friction, p->mean(), se(p), message);
   };
-  // 1. A known probe within tolerance whose own noise is within tolerance too.
-  if (const auto* c = closest(); c && std::fabs(c->mean() - t) <= tol && se(c) <= tol) {
+  // 1. A known probe within tolerance whose own noise is within tolerance too, the seeds'
+  // scatter taken no smaller than the floor: two seeds that agree by chance do not make a
+  // probe exact (issue 13: such a stop left tri_p170k 0.0057 from its target on fresh seeds).
+  auto se_floored = [&](const PackingProbe* p) {
+    return std::max(se(p), options_.seed_sd_floor / std::sqrt(static_cast<double>(p->n_ok())));
+  };
+  if (const auto* c = closest(); c && std::fabs(c->mean() - t) <= tol && se_floored(c) <= tol) {
     at_probe("matched", c);
     return;
   }
@@ -308,6 +315,13 @@ void PackingFrictionSearch::decide() {
   if (need_looser) f = std::max(f, from->friction + options_.min_friction_step);
   else f = std::min(f, from->friction - options_.min_friction_step);
   f = std::clamp(f, min_, max_);
+  if (const auto* b = curve_.at(bound); b && b->n_ok() && same_friction(f, bound)) {
+    // The step ends at a bound already probed, which agrees with the target within its noise
+    // (else it was refused above): the range ends here, and the bound's probe is the answer.
+    at_probe(std::fabs(b->mean() - t) <= tol ? "matched" : "nearest", b,
+             "the target is at the end of the reachable range: packing friction " + num(bound) + " packs at " + num(b->mean()));
+    return;
+  }
   if (curve_.at(f) || !budget_left) {
     // Nothing new to probe (at a bound already probed within its noise) or no budget left:
     // the slope's prediction is the answer.
@@ -539,6 +553,7 @@ PreparationSpec preparation_spec(const json& j, const std::string& where) {
   o.tolerance = r.number("tolerance", o.tolerance);
   o.max_probes = static_cast<int>(r.integer("max_probes", o.max_probes));
   o.max_derived_probes = static_cast<int>(r.integer("max_derived_probes", o.max_derived_probes));
+  o.seed_sd_floor = r.number("seed_sd_floor", o.seed_sd_floor);
   if (r.has("probe_seeds")) {
     o.probe_seeds.clear();
     for (double v : r.numbers("probe_seeds")) {
@@ -566,6 +581,7 @@ json to_json(const PreparationSpec& s) {
   if (s.options.max_probes != d.max_probes) j["max_probes"] = s.options.max_probes;
   if (s.options.max_derived_probes != d.max_derived_probes) j["max_derived_probes"] = s.options.max_derived_probes;
   if (s.options.probe_seeds != d.probe_seeds) j["probe_seeds"] = s.options.probe_seeds;
+  if (s.options.seed_sd_floor != d.seed_sd_floor) j["seed_sd_floor"] = s.options.seed_sd_floor;
   if (s.min_friction) j["min_packing_friction"] = *s.min_friction;
   if (s.max_friction) j["max_packing_friction"] = *s.max_friction;
   return j;

@@ -50,7 +50,8 @@ struct PackingCurve {
 
 /// How the search works (the defaults are what docs/calibration.md measured).
 struct PreparationOptions {
-  /// A probe whose mean packing fraction is within this of the target ends the search.
+  /// A probe whose mean packing fraction is within this of the target, and whose standard
+  /// error is within it too, ends the search.
   double tolerance = 0.002;
   /// Engine probes (each on every probe seed) per search from scratch.
   int max_probes = 6;
@@ -66,6 +67,14 @@ struct PreparationOptions {
   double default_slope = -0.3;
   /// A bracket narrower than this in friction ends the search at its better end.
   double min_friction_step = 0.004;
+  /// The smallest seed-to-seed standard deviation of phi per packing that a search believes
+  /// when it ends at a single probe: the probes' own scatter, from a few degrees of freedom,
+  /// is sometimes small by chance (two seeds that agree), and a probe of two packings then
+  /// looks exact. Measured: 0.0031 at 300 triangle trimers, 0.005 at 64 (docs/calibration.md);
+  /// with the default 2 probe seeds a probe alone can then not end the search (its standard
+  /// error 0.0021 exceeds the tolerance) and the answer is the line through the probes. 0 trusts
+  /// the probes' scatter alone (a large sample whose phi scatters less).
+  double seed_sd_floor = 0.003;
   void validate(const std::string& where = "preparation") const;
 };
 
