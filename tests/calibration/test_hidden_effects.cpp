@@ -20,6 +20,7 @@
 
 #include "cli.hpp"
 #include "granevo/calibration/liggghts_simulator.hpp"
+#include "granevo/calibration/preparation.hpp"
 #include "granevo/calibration/synthetic.hpp"
 #include "granevo/geometry/shapes.hpp"
 #include "granevo/io/files.hpp"
@@ -44,6 +45,11 @@ struct Design {
   int particles = 64;    ///< trimers per packing, in the lab and in the model
   int lab_samples = 4;   ///< packings averaged into each measured curve
   int budget = 5;        ///< evaluations per candidate
+  double strain_rate = 2.0;
+  double final_strain = 0.0195;
+  std::vector<PlannedCycle> cycles;  ///< unload-reload cycles of every experiment (none: monotonic)
+  double cycle_strain_step = 0.0;
+  ModelSpec base = base_model();     ///< the model under test (its protocol is the lab's too)
 };
 
 json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std::string& candidates, std::uint64_t lab_seed,
@@ -68,10 +74,12 @@ json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std:
       e.angles = bp.angles();
       e.confining_pressure_Pa = p;
       e.n_particles = design.particles;
-      e.strain_rate_per_s = 2.0;
-      e.final_strain = 0.0195;
+      e.strain_rate_per_s = design.strain_rate;
+      e.final_strain = design.final_strain;
+      e.unload_reload = design.cycles;
       spec.experiments.push_back(e);
     }
+    spec.measurement.cycle_strain_step = design.cycle_strain_step;
     spec.measurement.samples = design.lab_samples;
     spec.measurement.seed = lab_seed;
     spec.measurement.stress_noise_Pa = 1000;
@@ -79,7 +87,7 @@ json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std:
     write_dataset(dir / "data", synthesize_dataset(sim, spec));
   }
   // Only the dataset and the (effect-free) base model go to the diagnosis.
-  io::write_json(dir / "base.json", to_json(base_model()));
+  io::write_json(dir / "base.json", to_json(design.base));
   const auto r = testing::run_cli({"diagnose", (dir / "data").string(), "--model", (dir / "base.json").string(), "--out",
                                    (dir / "out").string(), "--seeds", std::to_string(design.seeds), "--candidates", candidates,
                                    "--budget", std::to_string(design.budget), "--measured-sample-factor", std::to_string(1.0 / design.lab_samples), "--no-plot", "--quiet"});
@@ -214,4 +222,153 @@ TEST_CASE("diagnose of engine-made data without a hidden effect resolves none", 
   CHECK(d["verdict"]["kind"] != "resolved");
   CHECK_THAT(d["verdict"]["statement"].get<std::string>(), Catch::StartsWith("No effect is resolved"));
   CHECK_FALSE(d["verdict"]["recommendations"].empty());  // which measurement would resolve it
+}
+
+// Issue 13's preparation cases on the engine: the "lab" has the stock physics but packed its
+// samples at the grains' full friction 0.25 (the stock preparation packs at 0.1): its samples
+// are 0.018-0.019 looser (test_prep_dem.cpp) and softer. (a) With the initial packing
+// fraction measured and the model told to match it, the diagnosis names no physical effect;
+// (b) the same data without the packing fraction: no confident winner, and the verdict asks
+// for the initial density. In both, whatever the verdict, an effect it calls resolved must
+// lower the stress and the small-strain modulus errors and fix an experiment (the misfit is
+// a preparation difference, outside the physical candidates).
+namespace {
+
+struct PreparationCase {
+  json with_phi, without_phi;
+};
+
+void check_no_hollow_winner(const json& d) {
+  if (!d["verdict"]["resolved"].get<bool>()) return;
+  const json& best = d["ranking"][0];
+  CHECK(best["error_after"].get<double>() < best["error_before"].get<double>());
+  CHECK(best["modulus_error_after"].get<double>() < best["modulus_error_before"].get<double>());
+  CHECK_FALSE(best["fixes"].empty());
+}
+
+PreparationCase diagnose_other_preparation() {
+  const fs::path dir = fs::temp_directory_path() / "granevo_hidden_preparation";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  {
+    LiggghtsSimulatorOptions o;
+    o.work_dir = dir / "gen";
+    LiggghtsSimulator sim(load_effect_library(), o);
+    SyntheticSpec spec;
+    spec.name = "packed-at-0.25";
+    spec.model.protocol = {{"packing", {{"friction", 0.25}, {"growth_steps", 1500}}}};
+    for (double p : {40e3, 100e3, 200e3}) {
+      SyntheticExperiment e;
+      char id[32];
+      std::snprintf(id, sizeof id, "tri_p%03dk", static_cast<int>(p / 1e3));
+      e.id = id;
+      const geometry::Blueprint bp = geometry::named_shape("tri");
+      e.shape = geometry::build_cluster(bp, 0.0025);
+      e.angles = bp.angles();
+      e.confining_pressure_Pa = p;
+      e.n_particles = 64;
+      e.strain_rate_per_s = 2.0;
+      e.final_strain = 0.0195;
+      spec.experiments.push_back(e);
+    }
+    spec.measurement.samples = 4;
+    spec.measurement.seed = 7000;
+    spec.measurement.stress_noise_Pa = 1000;
+    spec.measurement.volumetric_noise = 2e-4;
+    spec.measurement.initial_packing_fraction = true;
+    spec.measurement.packing_fraction_uncertainty = 0.002;
+    Dataset data = synthesize_dataset(sim, spec);
+    for (const auto& e : data.experiments) REQUIRE(e.initial_density);
+    write_dataset(dir / "with_phi", data);
+    for (auto& e : data.experiments) e.initial_density.reset();
+    write_dataset(dir / "without_phi", data);
+  }
+  // (a) told to match the measured phi: packing-friction probes on seeds 1 and 2, with room
+  // above the grains' 0.25 for a 64-clump packing's seed scatter (~0.005).
+  ModelSpec matched = with_matched_preparation(base_model());
+  matched.preparation["max_packing_friction"] = 0.35;
+  io::write_json(dir / "matched.json", to_json(matched));
+  io::write_json(dir / "base.json", to_json(base_model()));
+  auto diagnose = [&](const std::string& data, const std::string& model) {
+    const auto r = testing::run_cli({"diagnose", (dir / data).string(), "--model", (dir / model).string(), "--out",
+                                     (dir / ("out_" + data)).string(), "--seeds", "2", "--candidates",
+                                     "friction,rolling_resistance,tangential_stiffness_ratio", "--budget", "5",
+                                     "--measured-sample-factor", "0.25", "--no-plot", "--quiet"});
+    INFO(r.out << r.err);
+    REQUIRE(r.exit_code == 0);
+    json d = io::read_json(dir / ("out_" + data) / "diagnosis.json");
+    WARN("preparation " << data << ": " << d["verdict"]["statement"].get<std::string>());
+    for (const auto& e : d["ranking"])
+      WARN("  " << e["effect"].get<std::string>() << " " << e["parameters"].dump() << " error " << e["error_before"] << " -> "
+                << e["error_after"] << ", modulus error " << e["modulus_error_before"] << " -> " << e["modulus_error_after"]
+                << ", delta BIC " << e["delta_criterion"]);
+    fs::create_directories(fs::path(GRANEVO_BINARY_DIR) / "test-output");
+    io::write_json(fs::path(GRANEVO_BINARY_DIR) / "test-output" / ("hidden_preparation_" + data + "_diagnosis.json"), d);
+    return d;
+  };
+  PreparationCase c{diagnose("with_phi", "matched.json"), diagnose("without_phi", "base.json")};
+  fs::remove_all(dir);
+  return c;
+}
+
+}  // namespace
+
+TEST_CASE("data prepared otherwise: matched phi names no physical effect, without phi the verdict asks for it",
+          "[dem][calibration][hidden]") {
+  const PreparationCase c = diagnose_other_preparation();
+  {
+    INFO("with phi, matched: " << c.with_phi["verdict"].dump());
+    CHECK(c.with_phi["verdict"]["resolved"] == false);
+    CHECK(c.with_phi["verdict"]["effect"].is_null());
+    CHECK(c.with_phi["verdict"]["kind"] != "preparation_differs");  // matched: the packings start where the lab's did
+    CHECK_THAT(c.with_phi["verdict"]["statement"].get<std::string>(), Catch::StartsWith("No effect is resolved"));
+    check_no_hollow_winner(c.with_phi);
+  }
+  {
+    INFO("without phi: " << c.without_phi["verdict"].dump());
+    CHECK(c.without_phi["verdict"]["effect"].is_null());
+    bool asks_for_phi = false;
+    for (const auto& r : c.without_phi["verdict"]["recommendations"])
+      asks_for_phi = asks_for_phi || r["measurement"].get<std::string>().find("initial packing fraction") != std::string::npos;
+    CHECK(asks_for_phi);
+    check_no_hollow_winner(c.without_phi);
+  }
+}
+
+// Issue 13 (c): a contact-elasticity change the monotonic curves hide. Elastic-plastic contacts
+// (unloading 4x stiffer than loading) leave the loading branch as it is; a small unload-reload
+// cycle shows them. With the cycle they are resolved; without it they are not claimed, and the
+// verdict asks for the cycle. The design of scripts/bench/calibration/hidden_new_effects.py
+// --case elastic_plastic (there with the whole library: resolved, BIC gain 170, fitted 4.225;
+// without the cycle "the base model already agrees within the noise"), here with the four
+// candidates that ranked first there.
+TEST_CASE("hidden elastic-plastic contacts: resolved with an unload-reload cycle, not claimed without",
+          "[dem][calibration][hidden]") {
+  Design design;
+  design.strain_rate = 1.0;
+  design.final_strain = 0.01;
+  design.cycles = {{0.003, 0.0005}};
+  design.cycle_strain_step = 5e-5;
+  design.base.protocol["loading"] = {{"rate_rule", "strain-rate"}};
+  design.budget = 3;
+  ModelSpec truth = design.base;
+  truth = truth.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}});
+  const std::string candidates = "elastic_plastic,tangential_stiffness_ratio,contact_stiffness,hertz";
+  {
+    const json d = diagnose_hidden("elastic_plastic_cycles", truth, candidates, 8000, design);
+    const json& best = check_ranked_first(d, "elastic_plastic");
+    CHECK(d["verdict"]["effect"] == "elastic_plastic");
+    CHECK(best["parameters"]["unloading_stiffness_ratio"].get<double>() > 2.5);
+    CHECK(best["parameters"]["unloading_stiffness_ratio"].get<double>() < 6.0);
+  }
+  design.cycles.clear();
+  {
+    const json d = diagnose_hidden("elastic_plastic_monotonic", truth, candidates, 8000, design);
+    INFO(d["verdict"].dump());
+    CHECK(d["verdict"]["effect"].is_null());
+    bool asks_for_cycle = false;
+    for (const auto& r : d["verdict"]["recommendations"])
+      asks_for_cycle = asks_for_cycle || r["measurement"] == "unload_reload_cycle";
+    CHECK(asks_for_cycle);
+  }
 }

@@ -89,12 +89,18 @@ TEST_CASE("a target the friction cannot reach is refused with the reachable rang
     CHECK(r.message.find("looser than friction 0.25") != std::string::npos);
     CHECK(r.message.find("reachable") != std::string::npos);
   }
-  // Within the tolerance of a bound is still reachable.
+  // Within the tolerance of a bound is still reachable: the bound's probe is the answer, "nearest"
+  // because two packings know phi there only to 0.0021 (the seeds' scatter floor), with the
+  // key that widens the range.
   {
     FakePacking fake;
     const PreparationResult r = find_packing_friction(true_phi(0.0) + 0.0003 + 0.0015, 0.1, 0.0, 0.25, o, std::ref(fake));
-    CHECK(r.status == "matched");
+    CHECK(r.usable());
+    CHECK(r.status == "nearest");
     CHECK(r.friction == 0.0);
+    INFO(r.message);
+    CHECK(r.message.find("the target is at the end of the reachable range: packing friction 0 packs at") == 0);
+    CHECK(r.message.find("min_packing_friction widens the range") != std::string::npos);
   }
 }
 

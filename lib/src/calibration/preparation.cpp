@@ -318,8 +318,14 @@ void PackingFrictionSearch::decide() {
   if (const auto* b = curve_.at(bound); b && b->n_ok() && same_friction(f, bound)) {
     // The step ends at a bound already probed, which agrees with the target within its noise
     // (else it was refused above): the range ends here, and the bound's probe is the answer.
-    at_probe(std::fabs(b->mean() - t) <= tol ? "matched" : "nearest", b,
-             "the target is at the end of the reachable range: packing friction " + num(bound) + " packs at " + num(b->mean()));
+    const bool precise = std::fabs(b->mean() - t) <= tol && se_floored(b) <= tol;
+    at_probe(precise ? "matched" : "nearest", b,
+             "the target is at the end of the reachable range: packing friction " + num(bound) + " packs at " + num(b->mean()) +
+                 " (+- " + num(se_floored(b), 2) + ")" +
+                 (precise ? std::string()
+                          : std::string("; the target may lie beyond it, ") +
+                                (need_looser ? "model.preparation.max_packing_friction" : "model.preparation.min_packing_friction") +
+                                " widens the range"));
     return;
   }
   if (curve_.at(f) || !budget_left) {
