@@ -53,6 +53,7 @@ struct CalibrationArgs {
   int max_refined = calibration::StagedOptions{}.max_refined;
   int max_pairs = calibration::StagedOptions{}.max_pairs;
   bool no_pairs = false;
+  bool no_preparation_candidate = false;  ///< diagnose: do not add packing_friction where phi is not measured
   /// Set by run_calibration_command: threads (--jobs) or the MPI ranks.
   runs::Scheduler* scheduler = nullptr;
 };

@@ -1,6 +1,7 @@
 // `granevo diagnose DATASET [--model MODEL.json] --out DIR`: calibrate every candidate effect
 // on top of the model, rank them with an information criterion and give the verdict
 // (diagnosis.json, report.md, ranking.png, overlay.png, models/EFFECT.json).
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -8,6 +9,7 @@
 
 #include "calibration_cli.hpp"
 #include "commands.hpp"
+#include "granevo/calibration/preparation.hpp"
 #include "granevo/calibration/report.hpp"
 #include "granevo/calibration/selection.hpp"
 #include "granevo/dem/triaxial.hpp"
@@ -79,6 +81,25 @@ int run_diagnose(const CalibrationArgs& a) {
     }
   }
   if (candidates.empty()) throw InputError("--candidates", "leave no effect to test (all are in the model)", "none");
+  // Sample preparation is a nuisance, not physics: where the dataset does not say how densely
+  // a sample was packed (no initial packing fraction) and the model does not fix it, another
+  // preparation competes with every physical candidate (issue 13: data packed at friction 0.25
+  // and no phi made "friction resolved" at 0.093 among physical candidates alone). The
+  // packing_friction effect stands for it, added to an explicit candidate list.
+  {
+    const calibration::PreparationSpec prep = calibration::preparation_spec(s.model.preparation);
+    bool phi_missing = false;
+    for (const auto& e : s.dataset.experiments) phi_missing = phi_missing || !prep.target_for(e);
+    const bool listed = std::any_of(candidates.begin(), candidates.end(),
+                                    [](const calibration::EffectDescription& e) { return e.name == "packing_friction"; });
+    if (phi_missing && !listed && !s.model.find("packing_friction") && s.bound_library.contains("packing_friction") &&
+        !a.no_preparation_candidate) {
+      candidates.push_back(s.bound_library.get("packing_friction"));
+      progress(a, "diagnose",
+               "candidate packing_friction added: the dataset does not give every sample's initial packing fraction, so "
+               "another sample preparation competes with the physical candidates (--no-preparation-candidate leaves it out)");
+    }
+  }
 
   calibration::DiagnosisOptions o;
   o.strategy = calibration::parse_strategy(a.strategy, "--strategy");
@@ -245,6 +266,9 @@ void add_diagnose_command(CLI::App& app) {
                       std::to_string(a->refinements) + ")");
   cmd->add_option("--max-refined", a->max_refined, "Staged: refine at most this many candidates (default 0: no limit)");
   cmd->add_flag("--no-pairs", a->no_pairs, "Staged: do not try the best effect plus each other one");
+  cmd->add_flag("--no-preparation-candidate", a->no_preparation_candidate,
+                "Do not add packing_friction (another sample preparation) to an explicit --candidates list where the dataset "
+                "does not give every sample's initial packing fraction");
   cmd->add_option("--max-pairs", a->max_pairs, "Staged: refine at most this many pairs (default " + std::to_string(a->max_pairs) + ")");
   cmd->add_option("--validation-seeds", a->validation_seeds,
                   "Held-out seeds on which the fitted candidates are judged (default: as many as --seeds; 0: judge on the "

@@ -228,7 +228,7 @@ TEST_CASE("diagnose of engine-made data without a hidden effect resolves none", 
 // samples at the grains' full friction 0.25 (the stock preparation packs at 0.1): its samples
 // are 0.018-0.019 looser (test_prep_dem.cpp) and softer. (a) With the initial packing
 // fraction measured and the model told to match it, the diagnosis names no physical effect;
-// (b) the same data without the packing fraction: no confident winner, and the verdict asks
+// (b) the same data without the packing fraction: no physical winner, and the verdict asks
 // for the initial density. In both, whatever the verdict, an effect it calls resolved must
 // lower the stress and the small-strain modulus errors and fix an experiment (the misfit is
 // a preparation difference, outside the physical candidates).
@@ -326,7 +326,14 @@ TEST_CASE("data prepared otherwise: matched phi names no physical effect, withou
   }
   {
     INFO("without phi: " << c.without_phi["verdict"].dump());
-    CHECK(c.without_phi["verdict"]["effect"].is_null());
+    // No physical effect is named: diagnose adds packing_friction (another preparation) to the
+    // physical candidates when phi is not measured; among physical candidates alone friction
+    // was "resolved" at 0.093 (stress error 116 % -> 50.5 %, every experiment within noise).
+    const json& effect = c.without_phi["verdict"]["effect"];
+    CHECK((effect.is_null() || effect == "packing_friction"));
+    bool tried_preparation = false;
+    for (const auto& e : c.without_phi["ranking"]) tried_preparation = tried_preparation || e["effect"] == "packing_friction";
+    CHECK(tried_preparation);
     bool asks_for_phi = false;
     for (const auto& r : c.without_phi["verdict"]["recommendations"])
       asks_for_phi = asks_for_phi || r["measurement"].get<std::string>().find("initial packing fraction") != std::string::npos;

@@ -319,6 +319,16 @@ void PackingFrictionSearch::decide() {
     // The step ends at a bound already probed, which agrees with the target within its noise
     // (else it was refused above): the range ends here, and the bound's probe is the answer.
     const bool precise = std::fabs(b->mean() - t) <= tol && se_floored(b) <= tol;
+    // Imprecise (two packings): one more probe a little inside the range, an independent draw
+    // (a packing's phi does not keep its seed's offset from one friction to the next), so that
+    // a bound that read high or low by chance does not decide on which side the target is.
+    const double inside = need_looser ? bound - 0.05 * (max_ - min_) : bound + 0.05 * (max_ - min_);
+    bool probed_inside = false;
+    for (const auto* p : ok) probed_inside = probed_inside || std::fabs(p->friction - inside) <= 0.025 * (max_ - min_);
+    if (!precise && budget_left && !probed_inside) {
+      next_ = inside;
+      return;
+    }
     at_probe(precise ? "matched" : "nearest", b,
              "the target is at the end of the reachable range: packing friction " + num(bound) + " packs at " + num(b->mean()) +
                  " (+- " + num(se_floored(b), 2) + ")" +
