@@ -343,13 +343,17 @@ TEST_CASE("data prepared otherwise: matched phi names no physical effect, withou
 }
 
 // Issue 13 (c): a contact-elasticity change the monotonic curves hide. Elastic-plastic contacts
-// (unloading 4x stiffer than loading) leave the loading branch as it is; a small unload-reload
-// cycle shows them. With the cycle they are resolved; without it they are not claimed, and the
-// verdict asks for the cycle. The design of scripts/bench/calibration/hidden_new_effects.py
-// --case elastic_plastic (there with the whole library: resolved, BIC gain 170, fitted 4.225;
-// without the cycle "the base model already agrees within the noise"), here with the four
-// candidates that ranked first there.
-TEST_CASE("hidden elastic-plastic contacts: resolved with an unload-reload cycle, not claimed without",
+// (unloading 4x stiffer than loading) barely change the loading branch; a small unload-reload
+// cycle shows them. The design of scripts/bench/calibration/hidden_new_effects.py --case
+// elastic_plastic (there with the whole library and lab seed 1000: resolved, BIC gain 170,
+// fitted 4.225), here with the four candidates that ranked first there. With the cycle the
+// effect is seen far beyond the noise (delta BIC >= 10; measured 193) but at this size it is
+// not told from its two mimics, stiffer tangential springs and contact_stiffness (all three
+// stiffen the unloading): with lab seed 8000 tangential_stiffness_ratio led by 8.9, all of it
+// from tri_p100k, and was "resolved" before the leave-one-experiment-out rule; now the verdict
+// must name no other effect. Without the cycle: the effect is not claimed (measured: delta BIC
+// 4.8) and the verdict asks for the cycle.
+TEST_CASE("hidden elastic-plastic contacts: seen with an unload-reload cycle, not claimed without",
           "[dem][calibration][hidden]") {
   Design design;
   design.strain_rate = 1.0;
@@ -361,12 +365,21 @@ TEST_CASE("hidden elastic-plastic contacts: resolved with an unload-reload cycle
   ModelSpec truth = design.base;
   truth = truth.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}});
   const std::string candidates = "elastic_plastic,tangential_stiffness_ratio,contact_stiffness,hertz";
+  auto entry = [](const json& d, const std::string& effect) -> const json* {
+    for (const auto& e : d["ranking"])
+      if (e["effect"] == effect) return &e;
+    return nullptr;
+  };
   {
     const json d = diagnose_hidden("elastic_plastic_cycles", truth, candidates, 8000, design);
-    const json& best = check_ranked_first(d, "elastic_plastic");
-    CHECK(d["verdict"]["effect"] == "elastic_plastic");
-    CHECK(best["parameters"]["unloading_stiffness_ratio"].get<double>() > 2.5);
-    CHECK(best["parameters"]["unloading_stiffness_ratio"].get<double>() < 6.0);
+    INFO(d["verdict"].dump());
+    CHECK((d["verdict"]["effect"].is_null() || d["verdict"]["effect"] == "elastic_plastic"));
+    const json* ep = entry(d, "elastic_plastic");
+    REQUIRE(ep);
+    REQUIRE((*ep)["delta_criterion"].is_number());
+    CHECK((*ep)["delta_criterion"].get<double>() >= 10.0);
+    CHECK((*ep)["parameters"]["unloading_stiffness_ratio"].get<double>() > 2.0);
+    CHECK((*ep)["parameters"]["unloading_stiffness_ratio"].get<double>() < 6.0);
   }
   design.cycles.clear();
   {

@@ -352,3 +352,35 @@ TEST_CASE("a rise of the stress error that one noisy experiment makes is no rise
   kt2.after.experiments[1].stress_rmse_rel = 0.5;
   CHECK(select_effect(two, {kt2}, rich_coverage(), o).ranking[0].raises_stress_error);
 }
+
+TEST_CASE("a lead over the runner-up that rests on one experiment is no lead", "[unit][calibration]") {
+  // Two candidates fit within noise, the winner 9 ahead in total (margin 6), but all of it and
+  // more from e0: on the other seven experiments the runner-up fits better. Ambiguous, naming
+  // the experiment; the same lead spread over all eight experiments is resolved.
+  FitSummary base = fit(400.0, 300.0);
+  for (auto& e : base.experiments) e.neg2_log_likelihood = 50.0;
+  auto spread = [](CandidateFit c, std::vector<double> misfits) {
+    for (std::size_t i = 0; i < c.after.experiments.size(); ++i) {
+      c.after.experiments[i].chi2 = 5.0;
+      c.after.experiments[i].neg2_log_likelihood = misfits[i];
+    }
+    return c;
+  };
+  const CandidateFit runner = spread(candidate("contact", 1, 329.0, 40.0), {41, 41, 41, 41, 41, 41, 41, 42});
+  {
+    const CandidateFit best = spread(candidate("tangential", 1, 320.0, 40.0), {26, 42, 42, 42, 42, 42, 42, 42});
+    const Selection s = select_effect(base, {best, runner}, rich_coverage());
+    INFO(s.verdict.statement);
+    CHECK_FALSE(s.verdict.resolved);
+    CHECK(s.verdict.kind == "ambiguous");
+    CHECK(s.verdict.statement.find("the lead over contact (9) rests on e0: without it contact fits better by 6") !=
+          std::string::npos);
+  }
+  {
+    const CandidateFit best = spread(candidate("tangential", 1, 320.0, 40.0), {40, 40, 40, 40, 40, 40, 40, 40});
+    const Selection s = select_effect(base, {best, runner}, rich_coverage());
+    INFO(s.verdict.statement);
+    CHECK(s.verdict.resolved);
+    CHECK(s.verdict.effect == "tangential");
+  }
+}

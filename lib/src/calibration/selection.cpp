@@ -156,7 +156,7 @@ FitSummary summarize(const DatasetComparison& c) {
   int n_vol = 0, n_mod = 0, n_mod_noise = 0;
   for (const auto& e : c.experiments) {
     f.experiments.push_back({e.id, e.misfit.chi2, e.misfit.n_bins, e.stress_rmse_rel, e.packing.simulated,
-                             e.packing.pooled_sd.value_or(e.packing.simulated.sd)});
+                             e.packing.pooled_sd.value_or(e.packing.simulated.sd), e.misfit.neg2_log_likelihood});
     f.n_replicates = std::min(f.n_replicates, e.n_replicates);
     if (e.volumetric_rmse) vol += *e.volumetric_rmse * *e.volumetric_rmse, ++n_vol;
     if (e.modulus.rel_error && std::isfinite(*e.modulus.rel_error)) mod += *e.modulus.rel_error * *e.modulus.rel_error, ++n_mod;
@@ -233,6 +233,8 @@ std::vector<ExperimentOutcome> experiment_outcomes(const FitSummary& before, con
     x.p_after = it->n_bins > 0 ? chi_square_survival(it->chi2, it->n_bins) : 1.0;
     x.error_before = b.stress_rmse_rel;
     x.error_after = it->stress_rmse_rel;
+    x.misfit_before = b.neg2_log_likelihood;
+    x.misfit_after = it->neg2_log_likelihood;
     const bool bad_before = x.p_before < o.fit_alpha, bad_after = x.p_after < o.fit_alpha;
     const double delta = x.chi2_before - x.chi2_after;
     if (bad_before && !bad_after) x.change = ExperimentChange::Fixed;
@@ -456,7 +458,31 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
   const double charge = information_criterion(0.0, best.n_parameters, n, o.criterion);
   const double chance = best.n_parameters + 2.0 * std::sqrt(2.0 * std::max(best.n_parameters, 1));
   const bool strong = best.delta_criterion >= o.resolve_threshold;
-  const bool clear = gap >= o.runner_up_margin;
+  // The lead over a fitted rival must not rest on one experiment: without any single one the
+  // winner must still fit better (leave-one-experiment-out). Near-degenerate candidates (three
+  // effects that all stiffen the unloading, say) otherwise win by the margin on one
+  // experiment's noise while the others prefer the rival (issue 13: tangential springs
+  // "resolved" over the true elastic-plastic contacts, 8.9 ahead of contact_stiffness, all of
+  // it from one of three experiments).
+  struct Fragile {
+    const RankedEffect* rival;
+    std::string experiment;
+    double lead_without;
+  };
+  std::vector<Fragile> fragile;
+  for (const auto* r : ok) {
+    if (!rival(*r) || best.experiments.size() < 2) continue;
+    const double lead = best.delta_criterion - r->delta_criterion;
+    Fragile worst{r, "", kInf};
+    for (const auto& bx : best.experiments)
+      for (const auto& rx : r->experiments) {
+        if (rx.id != bx.id) continue;
+        const double without = lead - (rx.misfit_after - bx.misfit_after) / dispersion;
+        if (without < worst.lead_without) worst.experiment = bx.id, worst.lead_without = without;
+      }
+    if (!worst.experiment.empty() && worst.lead_without < 0.0) fragile.push_back(worst);
+  }
+  const bool clear = gap >= o.runner_up_margin && fragile.empty();
   const bool honest = !best.raises_stress_error && !best.raises_modulus_error;
   const bool fixes_some = !best.fixes.empty() || beyond_before == 0;
   const std::string name = best.effects.size() > 1 ? "the pair " + join(best.effects, " + ") : best.effect;
@@ -567,15 +593,25 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
     std::vector<const RankedEffect*> tied{&best};
     for (const auto* r : ok)
       if (r != &best && rival(*r) && best.delta_criterion - r->delta_criterion < o.runner_up_margin) tied.push_back(r);
+    for (const auto& f : fragile)
+      if (std::find(tied.begin(), tied.end(), f.rival) == tied.end()) tied.push_back(f.rival);
     std::vector<std::string> names;
     for (const auto* r : tied) names.push_back(r->effects.size() > 1 ? join(r->effects, "+") : r->effect);
     if (bound_blocks) names.push_back(bounded->effect + " (screened, not excluded: it could gain up to " +
                                       fmt("%.3g", *bounded->optimistic_delta) + ")");
     v.kind = "ambiguous";
+    std::string why = gap < o.runner_up_margin
+                          ? "the runner-up is only " + fmt("%.3g", gap) + " behind (margin " + fmt("%.3g", o.runner_up_margin) + ")"
+                          : std::string();
+    for (const auto& f : fragile) {
+      const std::string rn = f.rival->effects.size() > 1 ? join(f.rival->effects, "+") : f.rival->effect;
+      why += (why.empty() ? "" : "; ") + std::string("the lead over ") + rn + " (" +
+             fmt("%.3g", best.delta_criterion - f.rival->delta_criterion) + ") rests on " + f.experiment + ": without it " + rn +
+             " fits better by " + fmt("%.3g", -f.lead_without);
+    }
     v.statement = "No effect is resolved: " + join(names, " and ") + " all improve the fit beyond the noise (best " +
                   criterion_name(o.criterion) + " gain " + fmt("%.3g", best.delta_criterion) + discrepancy_words +
-                  ") but cannot be told apart: the runner-up is only " + fmt("%.3g", gap) + " behind (margin " +
-                  fmt("%.3g", o.runner_up_margin) + ").";
+                  ") but cannot be told apart: " + why + ".";
     coverage_recommendations(tied, true);
     if (v.recommendations.empty()) {
       if (gap > 0.0) noise_recommendations(v.recommendations, gap, o.runner_up_margin, baseline);
@@ -694,6 +730,8 @@ json to_json(const Selection& s) {
                              {"p_after", x.p_after},
                              {"error_before", x.error_before},
                              {"error_after", x.error_after},
+                             {"misfit_before", x.misfit_before},
+                             {"misfit_after", x.misfit_after},
                              {"change", change_name(x.change)}});
     ranking.push_back({{"effect", r.effect},
                        {"effects", r.effects},

@@ -36,6 +36,7 @@ struct ExperimentFit {
   /// pooled per-replicate sd: how much a candidate moved the packing against the base model.
   SampleStats packing;
   double packing_sd = 0.0;
+  double neg2_log_likelihood = 0.0;  ///< this experiment's share of FitSummary::neg2_log_likelihood
 };
 
 /// What selection needs of one model's comparison with the dataset.
@@ -153,6 +154,7 @@ struct ExperimentOutcome {
   int n_bins = 0;
   double p_before = 1.0, p_after = 1.0;
   double error_before = 0.0, error_after = 0.0;  ///< stress_rmse_rel
+  double misfit_before = 0.0, misfit_after = 0.0;  ///< this experiment's -2 ln L (ExperimentFit::neg2_log_likelihood)
   ExperimentChange change = ExperimentChange::Unchanged;
 };
 
