@@ -3,9 +3,9 @@
 
     /usr/bin/python3 scripts/bench/calibration/preparation.py                    # the YADE peer dataset
     /usr/bin/python3 scripts/bench/calibration/preparation.py --dataset DIR --seeds 4
-    # issue 13's accuracy table: the phi reached on 8 fresh seeds (3..10) per experiment, the
+    # issue 13's accuracy table: the phi reached on 12 fresh seeds (3..14) per experiment, the
     # curves cut at 0.2 % strain (phi is the state at the start of shear), YADE's looser targets:
-    /usr/bin/python3 scripts/bench/calibration/preparation.py --seeds 10 --strain-limit 0.002 \
+    /usr/bin/python3 scripts/bench/calibration/preparation.py --seeds 14 --strain-limit 0.002 \
         --max-packing-friction 0.6 --skip-stock --json scripts/bench/calibration/results/preparation_accuracy.json
 
 Runs `granevo compare DATASET` twice with the same seeds, first with the stock preparation (packing
