@@ -12,6 +12,8 @@
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <set>
 #include <thread>
@@ -35,9 +37,12 @@ json physics(json j, const std::string& folder) {
   if (j.is_object()) {
     json out = json::object();
     for (auto& [k, v] : j.items())
-      // Costs and the plan's wall times (which depend on the ranks: serial vs mpirun) are not physics.
+      // Costs and the plan's wall times (which depend on the ranks: serial vs mpirun) are not
+      // physics, nor the plan's list of its largest costs (ordered by those costs: candidates of
+      // nearly equal cost, friction and packing_friction, swap places when a resumed plan prices
+      // runs from the ledger).
       if (k.find("core_seconds") == std::string::npos && k.find("core_hours") == std::string::npos &&
-          k.find("wall_hours") == std::string::npos && k.find("wall_seconds") == std::string::npos)
+          k.find("wall_hours") == std::string::npos && k.find("wall_seconds") == std::string::npos && k != "largest")
         out[k] = physics(v, folder);
     return out;
   }
@@ -49,6 +54,21 @@ json physics(json j, const std::string& folder) {
     return s;
   }
   return j;
+}
+
+// The processes whose command line mentions `needle` (here: the job's output folder, which
+// every rank of the job has among its arguments).
+std::vector<pid_t> processes_with(const std::string& needle) {
+  std::vector<pid_t> out;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator("/proc", ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream f(entry.path() / "cmdline", std::ios::binary);
+    const std::string cmdline((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    if (cmdline.find(needle) != std::string::npos) out.push_back(static_cast<pid_t>(std::stol(name)));
+  }
+  return out;
 }
 
 std::vector<std::string> diagnose_args(const fs::path& data, const fs::path& out) {
@@ -109,9 +129,18 @@ TEST_CASE("mpirun -np 3 diagnose, killed with SIGKILL and resumed, equals the se
   REQUIRE(::kill(-child, SIGKILL) == 0);
   int status = 0;
   REQUIRE(::waitpid(child, &status, 0) == child);
-  // mpirun is reaped, but a rank of its group may still be dying: read the ledger only when
-  // none is left, or a run it appends in that moment counts as neither killed nor resumed.
-  for (int i = 0; i < 200 && ::kill(-child, 0) == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  // mpirun is reaped, but a rank of its group may still be dying, and Open MPI may have put
+  // its ranks in process groups of their own (a batch system kills them too): kill every
+  // process of the job (each has the job's folder among its arguments) and read the ledger
+  // only when none is left, or a run a rank appends in that moment counts as neither killed
+  // nor resumed (seen once in CI: 29 runs resumed of 30 missing).
+  for (int i = 0; i < 400; ++i) {
+    const auto left = processes_with(job.string());
+    if (left.empty() && ::kill(-child, 0) != 0) break;
+    for (pid_t p : left) ::kill(p, SIGKILL);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  CHECK(processes_with(job.string()).empty());
   const auto first = runs_by_id(job / "runs.jsonl");
   INFO(first.size() << " runs on disk when killed");
   CHECK(first.size() >= kill_at);
