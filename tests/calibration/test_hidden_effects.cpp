@@ -52,6 +52,23 @@ struct Design {
   ModelSpec base = base_model();     ///< the model under test (its protocol is the lab's too)
 };
 
+// One "lab" experiment of the design: triangle trimers of 2.5 mm spheres at pressure p.
+SyntheticExperiment trimer_experiment(double p, const Design& design) {
+  SyntheticExperiment e;
+  char id[32];
+  std::snprintf(id, sizeof id, "tri_p%03dk", static_cast<int>(p / 1e3));
+  e.id = id;
+  const geometry::Blueprint bp = geometry::named_shape("tri");
+  e.shape = geometry::build_cluster(bp, 0.0025);
+  e.angles = bp.angles();
+  e.confining_pressure_Pa = p;
+  e.n_particles = design.particles;
+  e.strain_rate_per_s = design.strain_rate;
+  e.final_strain = design.final_strain;
+  e.unload_reload = design.cycles;
+  return e;
+}
+
 json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std::string& candidates, std::uint64_t lab_seed,
                      const Design& design = {}) {
   const fs::path dir = fs::temp_directory_path() / ("granevo_hidden_" + name);
@@ -64,21 +81,7 @@ json diagnose_hidden(const std::string& name, const ModelSpec& truth, const std:
     SyntheticSpec spec;
     spec.name = name;
     spec.model = truth;
-    for (double p : design.pressures_Pa) {
-      SyntheticExperiment e;
-      char id[32];
-      std::snprintf(id, sizeof id, "tri_p%03dk", static_cast<int>(p / 1e3));
-      e.id = id;
-      const geometry::Blueprint bp = geometry::named_shape("tri");
-      e.shape = geometry::build_cluster(bp, 0.0025);
-      e.angles = bp.angles();
-      e.confining_pressure_Pa = p;
-      e.n_particles = design.particles;
-      e.strain_rate_per_s = design.strain_rate;
-      e.final_strain = design.final_strain;
-      e.unload_reload = design.cycles;
-      spec.experiments.push_back(e);
-    }
+    for (double p : design.pressures_Pa) spec.experiments.push_back(trimer_experiment(p, design));
     spec.measurement.cycle_strain_step = design.cycle_strain_step;
     spec.measurement.samples = design.lab_samples;
     spec.measurement.seed = lab_seed;
@@ -257,20 +260,7 @@ PreparationCase diagnose_other_preparation() {
     SyntheticSpec spec;
     spec.name = "packed-at-0.25";
     spec.model.protocol = {{"packing", {{"friction", 0.25}, {"growth_steps", 1500}}}};
-    for (double p : {40e3, 100e3, 200e3}) {
-      SyntheticExperiment e;
-      char id[32];
-      std::snprintf(id, sizeof id, "tri_p%03dk", static_cast<int>(p / 1e3));
-      e.id = id;
-      const geometry::Blueprint bp = geometry::named_shape("tri");
-      e.shape = geometry::build_cluster(bp, 0.0025);
-      e.angles = bp.angles();
-      e.confining_pressure_Pa = p;
-      e.n_particles = 64;
-      e.strain_rate_per_s = 2.0;
-      e.final_strain = 0.0195;
-      spec.experiments.push_back(e);
-    }
+    for (double p : {40e3, 100e3, 200e3}) spec.experiments.push_back(trimer_experiment(p, Design{}));
     spec.measurement.samples = 4;
     spec.measurement.seed = 7000;
     spec.measurement.stress_noise_Pa = 1000;

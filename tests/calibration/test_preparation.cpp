@@ -37,6 +37,16 @@ struct FakePacking {
   }
 };
 
+// A standard normal draw (Box-Muller on a 64-bit LCG): reproducible noise for the searches.
+double standard_normal(std::uint64_t& state) {
+  auto u = [&] {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return (static_cast<double>(state >> 11) + 0.5) * 0x1.0p-53;
+  };
+  const double a = u(), b = u();
+  return std::sqrt(-2.0 * std::log(a)) * std::cos(2.0 * M_PI * b);
+}
+
 fs::path scratch(const std::string& name) {
   const fs::path dir = fs::temp_directory_path() / ("granevo_prep_" + name);
   fs::remove_all(dir);
@@ -188,13 +198,7 @@ TEST_CASE("with probes noisier than the tolerance, the line through them lands n
   double sum = 0.0, worst = 0.0;
   int n = 0;
   std::uint64_t state = 12345;
-  auto gauss = [&] {
-    auto u = [&] {
-      state = state * 6364136223846793005ULL + 1442695040888963407ULL;
-      return (static_cast<double>(state >> 11) + 0.5) * 0x1.0p-53;
-    };
-    return std::sqrt(-2.0 * std::log(u())) * std::cos(2.0 * M_PI * u());
-  };
+  auto gauss = [&] { return standard_normal(state); };
   for (double target : {0.48, 0.49, 0.50, 0.51, 0.52}) {
     for (int trial = 0; trial < 8; ++trial) {
       auto noisy = [&](double mu) {
@@ -348,13 +352,7 @@ TEST_CASE("at the measured 300-clump seed scatter the search ends beyond 0.005 o
   // 1.0 % of the searches end beyond 0.005 (a probe whose two seeds agree by chance ends it);
   // with it 0.15 %, for 13 % more probes (3.75 instead of 3.3).
   std::uint64_t state = 987654321;
-  auto gauss = [&] {
-    auto u = [&] {
-      state = state * 6364136223846793005ULL + 1442695040888963407ULL;
-      return (static_cast<double>(state >> 11) + 0.5) * 0x1.0p-53;
-    };
-    return std::sqrt(-2.0 * std::log(u())) * std::cos(2.0 * M_PI * u());
-  };
+  auto gauss = [&] { return standard_normal(state); };
   auto tail = [&](const PreparationOptions& o, double& probes) {
     state = 987654321;
     int n = 0, beyond = 0;
