@@ -342,7 +342,10 @@ TEST_CASE("data prepared otherwise: matched phi names no physical effect, withou
 // stiffen the unloading): with lab seed 8000 tangential_stiffness_ratio led by 8.9, all of it
 // from tri_p100k, and was "resolved" before the leave-one-experiment-out rule; now the verdict
 // must name no other effect. Without the cycle: the effect is not claimed (measured: delta BIC
-// 4.8) and the verdict asks for the cycle.
+// 4.8) and the verdict asks for the cycle. Compressed to 3 % (past the peak, where the benchmark
+// with lab seed 1000 resolves elastic_plastic 30.1 ahead) this lab seed stays ambiguous:
+// contact_stiffness led by 21, all of it from tri_p100k (measured 2026-12-24, 13 min for the
+// cycled diagnosis alone), so the test keeps the cheaper 1 % design and what it supports.
 TEST_CASE("hidden elastic-plastic contacts: seen with an unload-reload cycle, not claimed without",
           "[dem][calibration][hidden]") {
   Design design;
@@ -381,4 +384,34 @@ TEST_CASE("hidden elastic-plastic contacts: seen with an unload-reload cycle, no
       asks_for_cycle = asks_for_cycle || r["measurement"] == "unload_reload_cycle";
     CHECK(asks_for_cycle);
   }
+}
+
+// Issue 13 (c) resolved: the design above, compressed past the peak (3 %) with 3 seeds, as the
+// verdicts at 1 % and at 3 % with 2 seeds recommend (compress past the peak; about 3 seeds).
+// Measured with hidden_new_effects.py --case elastic_plastic --final-strain 0.03 --lab-seed 8000
+// --seeds 3 and these candidates (2026-12-24): elastic_plastic resolved, BIC gain 347, fitted
+// 4.7, stress error 26.4 % -> 20.5 %, every experiment fixed; the three mimics stopped at
+// screening (bounds 234-297, below 347 - 6); 118 runs, 4.1 min wall, 0.13 core-hours.
+TEST_CASE("hidden elastic-plastic contacts: resolved with the cycle past the peak and three seeds",
+          "[dem][calibration][hidden]") {
+  Design design;
+  design.strain_rate = 1.0;
+  design.final_strain = 0.03;
+  design.seeds = 3;
+  design.cycles = {{0.003, 0.0005}};
+  design.cycle_strain_step = 5e-5;
+  design.base.protocol["loading"] = {{"rate_rule", "strain-rate"}};
+  design.budget = 3;
+  const ModelSpec truth = design.base.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}});
+  const json d = diagnose_hidden("elastic_plastic_resolved", truth, "elastic_plastic,tangential_stiffness_ratio,contact_stiffness,hertz",
+                                 8000, design);
+  INFO(d["verdict"].dump());
+  CHECK(d["verdict"]["kind"] == "resolved");
+  CHECK(d["verdict"]["effect"] == "elastic_plastic");
+  const json& best = check_ranked_first(d, "elastic_plastic");
+  REQUIRE(best["parameters"]["unloading_stiffness_ratio"].is_number());
+  CHECK(best["parameters"]["unloading_stiffness_ratio"].get<double>() > 2.5);
+  CHECK(best["parameters"]["unloading_stiffness_ratio"].get<double>() < 6.0);
+  CHECK_FALSE(best["raises_stress_error"].get<bool>());
+  check_no_hollow_winner(d);
 }

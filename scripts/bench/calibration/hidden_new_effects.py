@@ -23,6 +23,9 @@ the diagnosis gets only the dataset and the stock model, with --measured-sample-
                    cycle of 0.05 % at 0.3 % read every 0.005 % (--cycles none: monotonic only);
                    the sample's own strain rate (rate_rule strain-rate: under the platen-speed
                    rule these 64-clump samples compress ~3x faster and their platens disagree).
+                   To 1 % the cycle shows the effect but not which one (tangential springs and
+                   contact_stiffness stiffen the unloading too); --final-strain 0.03 (past the
+                   peak, as the verdict recommends) resolves it (docs/effects.md section 7).
   soft_kt          k_t / k_n = 0.06 instead of 0.2 at 100, 150 and 200 kPa, 1 /s, the same cycle
                    (issue 13 (c): resolved with cycles, not claimed without: run it twice).
   pair             adhesion F0 = 0.1 N and elastic_plastic k2 / k1 = 3 together (an adhesive,
@@ -119,6 +122,7 @@ def main():
     ap.add_argument("--particles", type=int, default=64)
     ap.add_argument("--sphere-radius", type=float, default=None, help="sphere radius in m (default: the case's, 2.5 mm or 0.8 mm)")
     ap.add_argument("--lab-samples", type=int, default=4)
+    ap.add_argument("--lab-seed", type=int, default=None, help="seed of the lab packings and noise (default: the synthesizer's)")
     ap.add_argument("--final-strain", type=float, default=0.01)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cycles", default=None,
@@ -138,6 +142,14 @@ def main():
     for key, value in case.get("protocol", {}).items():
         protocol.setdefault(key, {}).update(value)
     tag = a.case + ("" if a.hidden_value is None else "_%g" % a.hidden_value) + ("" if a.sphere_radius is None else "_R%g" % a.sphere_radius)
+    if a.lab_seed is not None:
+        tag += "_lab%d" % a.lab_seed
+    if a.seeds != ap.get_default("seeds"):
+        tag += "_seeds%d" % a.seeds
+    if a.candidates:
+        tag += "_%dcandidates" % len(a.candidates.split(","))
+    if a.final_strain != ap.get_default("final_strain"):
+        tag += "_to%g" % a.final_strain
     if a.cycles is not None:
         tag += "_no_cycles" if not cycles else "_cycles_" + "_".join("%g-%g" % tuple(c) for c in cycles)
     out_json = a.out or os.path.join(ROOT, "scripts", "bench", "calibration", "results", f"hidden_new_effects_{tag}.json")
@@ -153,6 +165,8 @@ def main():
         "measurement": {"strain_step": 0.0005, "stress_noise_Pa": case["stress_noise"], "volumetric_noise": 0.0002,
                         "samples": a.lab_samples},
     }
+    if a.lab_seed is not None:
+        spec["measurement"]["seed"] = a.lab_seed
     if cycles:
         for x in spec["experiments"]:
             x["unload_reload"] = [{"at_strain": c[0], "amplitude": c[1]} for c in cycles]
