@@ -332,6 +332,31 @@ TEST_CASE("data prepared otherwise: matched phi names no physical effect, withou
   }
 }
 
+namespace {
+
+// The elastic-plastic cases' design (hidden_new_effects.py --case elastic_plastic): 1 /s at the
+// sample's own strain rate, one 0.05 % unload-reload cycle at 0.3 % read every 0.005 %, budget 3.
+Design elastic_plastic_design(double final_strain) {
+  Design design;
+  design.strain_rate = 1.0;
+  design.final_strain = final_strain;
+  design.cycles = {{0.003, 0.0005}};
+  design.cycle_strain_step = 5e-5;
+  design.base.protocol["loading"] = {{"rate_rule", "strain-rate"}};
+  design.budget = 3;
+  return design;
+}
+
+// The lab's contacts: unloading 4x stiffer than loading.
+ModelSpec elastic_plastic_truth(const Design& design) {
+  return design.base.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}});
+}
+
+// The four effects that rank first in the whole-library benchmark: the truth and its mimics.
+constexpr const char* kElasticPlasticCandidates = "elastic_plastic,tangential_stiffness_ratio,contact_stiffness,hertz";
+
+}  // namespace
+
 // Issue 13 (c): a contact-elasticity change the monotonic curves hide. Elastic-plastic contacts
 // (unloading 4x stiffer than loading) barely change the loading branch; a small unload-reload
 // cycle shows them. The design of scripts/bench/calibration/hidden_new_effects.py --case
@@ -348,16 +373,9 @@ TEST_CASE("data prepared otherwise: matched phi names no physical effect, withou
 // cycled diagnosis alone), so the test keeps the cheaper 1 % design and what it supports.
 TEST_CASE("hidden elastic-plastic contacts: seen with an unload-reload cycle, not claimed without",
           "[dem][calibration][hidden]") {
-  Design design;
-  design.strain_rate = 1.0;
-  design.final_strain = 0.01;
-  design.cycles = {{0.003, 0.0005}};
-  design.cycle_strain_step = 5e-5;
-  design.base.protocol["loading"] = {{"rate_rule", "strain-rate"}};
-  design.budget = 3;
-  ModelSpec truth = design.base;
-  truth = truth.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}});
-  const std::string candidates = "elastic_plastic,tangential_stiffness_ratio,contact_stiffness,hertz";
+  Design design = elastic_plastic_design(0.01);
+  const ModelSpec truth = elastic_plastic_truth(design);
+  const std::string candidates = kElasticPlasticCandidates;
   auto entry = [](const json& d, const std::string& effect) -> const json* {
     for (const auto& e : d["ranking"])
       if (e["effect"] == effect) return &e;
@@ -394,17 +412,9 @@ TEST_CASE("hidden elastic-plastic contacts: seen with an unload-reload cycle, no
 // screening (bounds 234-297, below 347 - 6); 118 runs, 4.1 min wall, 0.13 core-hours.
 TEST_CASE("hidden elastic-plastic contacts: resolved with the cycle past the peak and three seeds",
           "[dem][calibration][hidden]") {
-  Design design;
-  design.strain_rate = 1.0;
-  design.final_strain = 0.03;
+  Design design = elastic_plastic_design(0.03);
   design.seeds = 3;
-  design.cycles = {{0.003, 0.0005}};
-  design.cycle_strain_step = 5e-5;
-  design.base.protocol["loading"] = {{"rate_rule", "strain-rate"}};
-  design.budget = 3;
-  const ModelSpec truth = design.base.with({"elastic_plastic", {{"unloading_stiffness_ratio", 4.0}}});
-  const json d = diagnose_hidden("elastic_plastic_resolved", truth, "elastic_plastic,tangential_stiffness_ratio,contact_stiffness,hertz",
-                                 8000, design);
+  const json d = diagnose_hidden("elastic_plastic_resolved", elastic_plastic_truth(design), kElasticPlasticCandidates, 8000, design);
   INFO(d["verdict"].dump());
   CHECK(d["verdict"]["kind"] == "resolved");
   CHECK(d["verdict"]["effect"] == "elastic_plastic");
