@@ -35,6 +35,7 @@ the stock 64-trimer fitness test, measured in the same run), the load average, s
 diagnosis cost, the verdict and the ranking. Work files go to build/bench-cache/hidden_new_effects/CASE/.
 """
 import argparse
+import hashlib
 import json
 import os
 import resource
@@ -147,7 +148,10 @@ def main():
     if a.seeds != ap.get_default("seeds"):
         tag += "_seeds%d" % a.seeds
     if a.candidates:
-        tag += "_%dcandidates" % len(a.candidates.split(","))
+        # The count and a short digest of the sorted names: two lists of equal length must not
+        # share an output file or a work folder.
+        names = sorted(c.strip() for c in a.candidates.split(",") if c.strip())
+        tag += "_%dcandidates-%s" % (len(names), hashlib.sha1(",".join(names).encode()).hexdigest()[:6])
     if a.final_strain != ap.get_default("final_strain"):
         tag += "_to%g" % a.final_strain
     if a.cycles is not None:
