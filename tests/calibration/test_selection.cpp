@@ -190,6 +190,32 @@ TEST_CASE("improvements within the noise give 'none resolved' and no winner", "[
     }
   CHECK(says);
 
+  // Every candidate with a positive bound is named, largest bound first, each with its own
+  // reduction: the largest bound need not be the hidden effect (capillary bridges bounded 2.3
+  // behind cohesion's 6.93 on engine data). Bound 2: (10 + ln 48) / (2 + ln 48) = 2.36, more
+  // than the seeds' half of the variance can give: packings about 2.4 times larger. A
+  // candidate that cannot gain at all (bound <= 0) is not named.
+  CandidateFit weaker = candidate("weaker", 1, 0.0, 0.0);
+  weaker.screened_out = true;
+  weaker.optimistic_gain = 2.0 + std::log(48.0);
+  CandidateFit useless = candidate("useless", 1, 0.0, 0.0);
+  useless.screened_out = true;
+  useless.optimistic_gain = -1.0 + std::log(48.0);
+  const Selection two = select_effect(base, {candidate("a", 1, 398.0, 48.0), weaker, useless, weak}, rich_coverage());
+  INFO(two.verdict.statement);
+  CHECK(two.verdict.kind == "model_fits_within_noise");
+  std::vector<const Recommendation*> decide;
+  for (const auto& r : two.verdict.recommendations) {
+    if (r.reason.find("to decide ") == 0) decide.push_back(&r);
+    CHECK(r.reason.find("useless") == std::string::npos);
+  }
+  REQUIRE(decide.size() == 2);
+  CHECK(decide[0]->reason.find("to decide weak (") == 0);
+  CHECK(decide[0]->measurement == "more_seeds");
+  CHECK(decide[1]->reason.find("to decide weaker (at this design it could gain at most 2,") == 0);
+  CHECK(decide[1]->measurement == "larger_packings");
+  CHECK(decide[1]->reason.find("about 2.4 times larger") != std::string::npos);
+
   // A base that misses the data with no candidate helping: said so.
   const Selection missing = select_effect(fit(900.0, 550.0), {candidate("a", 1, 899.0, 549.0)}, rich_coverage());
   CHECK(missing.verdict.kind == "no_candidate_explains_misfit");

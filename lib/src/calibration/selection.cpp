@@ -674,24 +674,30 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
     v.statement += " Not tested on the full design: " + open->effect + " (its screening bound, " +
                    fmt("%.3g", *open->optimistic_delta) + ", could reach the threshold; " + open->message +
                    "): the verdict is incomplete (diagnose --max-refined / --max-pairs fit more candidates).";
-  // The base model fits within the noise and a candidate stopped at screening could gain
-  // something, only not enough: say how much less noise would let the data decide it (an
-  // effect below the noise of this design, e.g. weak capillary bridges, is not "absent").
-  if (v.kind == "model_fits_within_noise") {
-    const RankedEffect* weak = nullptr;
+  // The base model fits within the noise and candidates stopped at screening could gain
+  // something, only not enough: say, for each of them, how much less noise would let the data
+  // decide it (an effect below the noise of this design, e.g. weak capillary bridges, is not
+  // "absent"). Every candidate with a positive bound is named, largest bound first: the one
+  // with the largest bound is not necessarily the hidden one (capillary bridges at 5-20 kPa
+  // bound 2.3 while cohesion, a mimic, bounds 6.93), and each needs its own reduction.
+  if (v.kind == "model_fits_within_noise" && baseline.n_bins > 0) {
+    std::vector<const RankedEffect*> weak;
     for (const auto& r : s.ranking)
       if (r.status == "screened_out" && r.effects.size() == 1 && r.optimistic_delta && *r.optimistic_delta > 0.0 &&
-          *r.optimistic_delta < o.resolve_threshold && (!weak || *r.optimistic_delta > *weak->optimistic_delta))
-        weak = &r;
-    if (weak && baseline.n_bins > 0) {
-      const double charge = information_criterion(0.0, weak->n_parameters, baseline.n_bins, o.criterion);
+          *r.optimistic_delta < o.resolve_threshold)
+        weak.push_back(&r);
+    std::stable_sort(weak.begin(), weak.end(), [](const RankedEffect* a, const RankedEffect* b) {
+      return *a->optimistic_delta > *b->optimistic_delta;
+    });
+    for (const auto* w : weak) {
+      const double charge = information_criterion(0.0, w->n_parameters, baseline.n_bins, o.criterion);
       std::vector<Recommendation> less_noise;
-      noise_recommendations(less_noise, *weak->optimistic_delta + charge, o.resolve_threshold + charge, baseline);
+      noise_recommendations(less_noise, *w->optimistic_delta + charge, o.resolve_threshold + charge, baseline);
+      // One entry per candidate (not deduplicated by measurement: each names its own amount).
       for (auto& r : less_noise)
-        add_unique(v.recommendations,
-                   {r.measurement, "to decide " + weak->effect + " (at this design it could gain at most " +
-                                       fmt("%.3g", *weak->optimistic_delta) + ", below the threshold " +
-                                       fmt("%.3g", o.resolve_threshold) + "): " + r.reason});
+        v.recommendations.push_back({r.measurement, "to decide " + w->effect + " (at this design it could gain at most " +
+                                                        fmt("%.3g", *w->optimistic_delta) + ", below the threshold " +
+                                                        fmt("%.3g", o.resolve_threshold) + "): " + r.reason});
     }
   }
   return s;
