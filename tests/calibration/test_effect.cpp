@@ -156,6 +156,11 @@ TEST_CASE("the parameter space maps [0, 1] to user units, linearly or logarithmi
   CHECK(settings[1].parameters.at("energy_density_J_per_m3") == 5e3);
   CHECK(space.values_json({0.1, 5e3, 1.5})["rolling_resistance"]["coefficient"] == 0.1);
   CHECK(space.values_from(settings) == std::vector<double>{0.1, 5e3, 1.5});
+  // A fit that ends at an end of a range is named (lower and upper; an interior value is not).
+  CHECK(space.at_range_edge({0.1, 5e3, 1.5}).empty());
+  CHECK(space.at_range_edge(space.from_normalised({0.0, 0.5, 1.0})) ==
+        std::vector<std::string>{"rolling_resistance.coefficient = 0 (its lower bound)",
+                                 "cohesion.range_factor = 2 (its upper bound)"});
   CHECK_THROWS_AS(space.from_normalised({0.5}), InputError);
   CHECK_THROWS_AS(space.from_normalised({0.5, NAN, 0.5}), InputError);
   CHECK_THROWS_AS(ParameterSpace({rolling, rolling}), InputError);

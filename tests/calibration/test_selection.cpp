@@ -104,6 +104,23 @@ TEST_CASE("a clear winner that leaves experiments beyond noise only partially ex
   CHECK(s.verdict.statement.find("No effect is resolved: rolling partially explains the misfit") == 0);
   CHECK(s.verdict.statement.find("the stress error goes from 10 % to 5 %") != std::string::npos);
   CHECK(s.verdict.statement.find("leaves beyond noise: e6, e7") != std::string::npos);
+  CHECK(s.verdict.statement.find("edge of the parameter range") == std::string::npos);
+  for (const auto& rec : s.verdict.recommendations) CHECK(rec.measurement != "more_seeds");
+
+  // The same fit ending at the edge of its range (a hidden k_t / k_n = 0.06 fitted at the
+  // range's 0.05 with 2 + 2 seeds, left partly explained; 3 + 3 fitted 0.055 and resolved it):
+  // said, with more seeds as the first recommendation.
+  CandidateFit edge = good;
+  edge.at_range_edge = {"rolling.p0 = 0.1 (its lower bound)"};
+  const Selection e = select_effect(base, {weak, broken, edge}, rich_coverage());
+  CHECK(e.verdict.kind == "partially_explains");
+  CHECK(e.verdict.statement.find("Its fit ends at the edge of the parameter range (rolling.p0 = 0.1 (its lower bound)): "
+                                 "the data may want a value beyond it, or 6 seeds per experiment cannot pin it.") !=
+        std::string::npos);
+  REQUIRE_FALSE(e.verdict.recommendations.empty());
+  CHECK(e.verdict.recommendations[0].measurement == "more_seeds");
+  CHECK(e.verdict.recommendations[0].reason.find("now 6, e.g. 7") != std::string::npos);
+  CHECK(to_json(e)["ranking"][0]["at_range_edge"][0] == "rolling.p0 = 0.1 (its lower bound)");
   const auto j = to_json(s);
   CHECK(j["ranking"][0]["effect"] == "rolling");
   CHECK(j["ranking"][0]["error_before"].get<double>() == Approx(0.1));

@@ -268,7 +268,9 @@ Diagnosis diagnose_exhaustive(ExperimentSimulator& simulator, const Dataset& dat
       fit.remaining_failures = remaining_failures(
           locate_failures(validate ? v.comparison : r.after.comparison, experiment_features(dataset), options.locate),
           options.selection);
-      fit.parameters = ParameterSpace({effect}).settings(r.best_values).front().parameters;
+      const ParameterSpace space({effect});
+      fit.parameters = space.settings(r.best_values).front().parameters;
+      fit.at_range_edge = space.at_range_edge(r.best_values);
     }
     account("calibrate", r.evaluations, k_fit, r.core_seconds);
     fits.push_back(std::move(fit));

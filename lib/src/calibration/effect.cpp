@@ -2,6 +2,7 @@
 #include "granevo/calibration/preparation.hpp"
 
 #include <algorithm>
+#include <cstdio>
 #include <cctype>
 #include <cmath>
 #include <functional>
@@ -588,6 +589,20 @@ std::vector<double> ParameterSpace::to_normalised(const std::vector<double>& val
     x[i] = std::clamp(x[i], 0.0, 1.0);
   }
   return x;
+}
+
+std::vector<std::string> ParameterSpace::at_range_edge(const std::vector<double>& values, double tolerance) const {
+  const std::vector<double> x = to_normalised(values);
+  std::vector<std::string> out;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const bool low = x[i] <= tolerance, high = x[i] >= 1.0 - tolerance;
+    if (!low && !high) continue;
+    const auto& e = entries_[i];
+    char value[32];
+    std::snprintf(value, sizeof value, "%.4g", values[i]);
+    out.push_back(e.effect + "." + e.parameter.name + " = " + value + (low ? " (its lower bound)" : " (its upper bound)"));
+  }
+  return out;
 }
 
 std::vector<double> ParameterSpace::defaults() const {

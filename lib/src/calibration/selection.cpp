@@ -321,6 +321,7 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
         if (x.p_after < o.fit_alpha) r.leaves.push_back(x.id);
       }
       r.remaining_failures = c.remaining_failures;
+      r.at_range_edge = c.at_range_edge;
       for (const auto& b : baseline.experiments)
         for (const auto& a : c.after.experiments) {
           if (a.id != b.id || a.packing.n == 0 || b.packing.n == 0) continue;
@@ -499,6 +500,25 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
                       fmt("%.3g", 100 * *best.modulus_error_after) + " %"
                 : std::string());
   };
+  // A fit that ends at the edge of its parameter range: the data may want a value beyond it,
+  // or the calibration seeds are too few to pin it (then the held-out seeds judge a value the
+  // data do not support, and experiments stay beyond noise that the true value fits).
+  const std::string edge_words =
+      best.at_range_edge.empty()
+          ? std::string()
+          : " Its fit ends at the edge of the parameter range (" + join(best.at_range_edge, "; ") +
+                "): the data may want a value beyond it, or " + std::to_string(std::max(baseline.n_replicates, 1)) +
+                " seeds per experiment cannot pin it.";
+  auto edge_recommendation = [&]() {
+    if (best.at_range_edge.empty()) return;
+    const int k = std::max(baseline.n_replicates, 1);
+    add_unique(v.recommendations,
+               {"more_seeds", "refit with more seeds per experiment (now " + std::to_string(k) + ", e.g. " +
+                                  std::to_string(k + 1) + "): " + name + "'s fit ends at the edge of its range (" +
+                                  join(best.at_range_edge, "; ") +
+                                  "), where a few noisy seeds can hold it; if it stays there, the range is too narrow "
+                                  "for these data (widen it in a copy of the effect, docs/effects.md)"});
+  };
   auto gain_words = [&]() {
     return best.gain_from.empty() ? std::string()
                                   : " " + fmt("%.0f", 100 * best.gain_share) + " % of the fall of the misfit is in " +
@@ -552,7 +572,7 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
                           : std::string()) +
                   "; " + errors_words() + ". It fixes " +
                   (best.fixes.empty() ? std::string("no experiment outright (none was beyond noise)") : join(best.fixes)) +
-                  "; every experiment is within noise after it.";
+                  "; every experiment is within noise after it." + edge_words;
     if (phi_unmeasured)
       add_unique(v.recommendations, {"initial packing fraction (density at the start of shear) of every sample",
                                      "it would show whether the samples were prepared as the model assumes (the "
@@ -570,7 +590,8 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
                                                    : " A systematic misfit remains: " + join(best.remaining_failures, "; ") + ".") +
                   gain_words() + " Something else is missing too: " +
                   (best.effects.size() > 1 ? "a third effect, " : "a second effect, ") +
-                  "the sample preparation, or a physical effect not among the candidates.";
+                  "the sample preparation, or a physical effect not among the candidates." + edge_words;
+    edge_recommendation();
     coverage_recommendations({&best}, false);
     return s;
   }
@@ -753,6 +774,7 @@ json to_json(const Selection& s) {
                        {"raises_stress_error", r.raises_stress_error},
                        {"raises_modulus_error", r.raises_modulus_error},
                        {"remaining_failures", r.remaining_failures},
+                       {"at_range_edge", r.at_range_edge},
                        {"packing_shift", {{"experiment", r.packing_shift_experiment}, {"shift", r.packing_shift},
                                           {"z", std::isfinite(r.packing_shift_z) ? json(r.packing_shift_z) : json(nullptr)}}},
                        {"message", r.message},

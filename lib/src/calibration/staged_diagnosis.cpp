@@ -719,6 +719,7 @@ struct Staged {
       const ParameterSpace space = space_of(c);
       for (const auto& s : space.settings(c.calibration.best_values))
         for (const auto& [k, v] : s.parameters) f.parameters[c.effects.size() > 1 ? s.effect + "." + k : k] = v;
+      f.at_range_edge = space.at_range_edge(c.calibration.best_values);
       return f;
     }
     if (!c.summary.usable && !c.refined) {

@@ -165,6 +165,10 @@ public:
   /// The inverse; values outside the bounds (an "off" default of 0 on a log scale) clamp to 0 or 1.
   [[nodiscard]] std::vector<double> to_normalised(const std::vector<double>& values) const;
   [[nodiscard]] std::vector<double> defaults() const;
+  /// The values (user units) that sit at an end of their range, within `tolerance` of the
+  /// range in normalised units, as "effect.parameter = value (its lower bound)": a fit that
+  /// ends there may want a value outside the range, or too few seeds to pin it.
+  [[nodiscard]] std::vector<std::string> at_range_edge(const std::vector<double>& values, double tolerance = 1e-3) const;
   /// to_normalised(defaults()): where a search starts, the effect (nearly) off.
   [[nodiscard]] std::vector<double> initial_normalised() const { return to_normalised(defaults()); }
 

@@ -82,6 +82,8 @@ struct CandidateFit {
   /// Systematic misfits still significant after the candidate (remaining_failures of its
   /// judged comparison): a candidate that leaves one is not resolved.
   std::vector<std::string> remaining_failures;
+  /// Fitted parameters at an end of their range (ParameterSpace::at_range_edge).
+  std::vector<std::string> at_range_edge;
 };
 
 /// What the dataset measures, for recommending what to measure next.
@@ -181,6 +183,8 @@ struct RankedEffect {
   bool raises_stress_error = false;
   bool raises_modulus_error = false;
   std::vector<std::string> remaining_failures;
+  /// Fitted parameters at an end of their range (ParameterSpace::at_range_edge).
+  std::vector<std::string> at_range_edge;
   /// The largest move of the simulated initial packing fraction against the base model (the
   /// experiment, the shift and its z): a candidate that changes the packing may stand for a
   /// preparation difference the dataset cannot rule out when it does not measure phi.
