@@ -242,6 +242,12 @@ def main():
     ap.add_argument("--np", type=int, default=3)
     ap.add_argument("--remeasure-only", action="store_true", help="no campaigns: re-measure what has finished")
     args = ap.parse_args()
+    try:  # checked before any run: the pictures come last, after an hour of campaigns
+        import matplotlib  # noqa: F401
+        import numpy  # noqa: F401
+    except ImportError as e:
+        sys.exit(f"rule_table.py needs matplotlib and numpy ({e}); run it with /usr/bin/python3 "
+                 "(scripts/setup installs python3-matplotlib python3-numpy), not {sys.executable}")
     os.makedirs(RESULTS, exist_ok=True)
     os.makedirs(FIGURES, exist_ok=True)
     commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
