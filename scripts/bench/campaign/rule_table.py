@@ -247,7 +247,7 @@ def main():
         import numpy  # noqa: F401
     except ImportError as e:
         sys.exit(f"rule_table.py needs matplotlib and numpy ({e}); run it with /usr/bin/python3 "
-                 "(scripts/setup installs python3-matplotlib python3-numpy), not {sys.executable}")
+                 f"(scripts/setup installs python3-matplotlib python3-numpy), not {sys.executable}")
     os.makedirs(RESULTS, exist_ok=True)
     os.makedirs(FIGURES, exist_ok=True)
     commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
