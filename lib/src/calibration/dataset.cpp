@@ -10,6 +10,7 @@
 
 #include "granevo/geometry/blueprint.hpp"
 #include "granevo/io/files.hpp"
+#include "text.hpp"
 
 namespace granevo::calibration {
 
@@ -36,11 +37,7 @@ const std::vector<std::string> kShapeKeys = {"sphere_radius_m", "centers_m", "an
 const std::vector<std::string> kColumns = {"axial_strain", "axial_stress_Pa", "volumetric_strain", "segment"};
 constexpr double kUserContactTolerance = 1e-6;
 
-std::string join(const std::vector<std::string>& items) {
-  std::string out;
-  for (const auto& s : items) out += (out.empty() ? "" : ", ") + s;
-  return out;
-}
+using detail::join;
 
 std::string shortest(double v) {
   char buffer[64];

@@ -2,7 +2,6 @@
 #include "granevo/calibration/preparation.hpp"
 
 #include <algorithm>
-#include <cstdio>
 #include <cctype>
 #include <cmath>
 #include <functional>
@@ -11,6 +10,7 @@
 #include "granevo/calibration/effect_fragment.hpp"
 #include "granevo/calibration/effect_styles.hpp"
 #include "granevo/io/files.hpp"
+#include "text.hpp"
 
 namespace granevo::calibration {
 
@@ -25,11 +25,8 @@ const std::vector<std::string> kParameterKeys = {"name",  "unit",  "description"
                                                  "upper", "scale", "default_from", "limits"};
 const std::vector<std::string> kConstantKeys = {"name", "unit", "description", "default", "lower", "upper", "limits"};
 
-std::string join(const std::vector<std::string>& items) {
-  std::string out;
-  for (const auto& s : items) out += (out.empty() ? "" : ", ") + s;
-  return out;
-}
+using detail::fmt;
+using detail::join;
 
 bool identifier(const std::string& s) {
   if (s.empty() || !(s[0] >= 'a' && s[0] <= 'z')) return false;
@@ -598,9 +595,8 @@ std::vector<std::string> ParameterSpace::at_range_edge(const std::vector<double>
     const bool low = x[i] <= tolerance, high = x[i] >= 1.0 - tolerance;
     if (!low && !high) continue;
     const auto& e = entries_[i];
-    char value[32];
-    std::snprintf(value, sizeof value, "%.4g", values[i]);
-    out.push_back(e.effect + "." + e.parameter.name + " = " + value + (low ? " (its lower bound)" : " (its upper bound)"));
+    out.push_back(e.effect + "." + e.parameter.name + " = " + fmt("%.4g", values[i]) +
+                  (low ? " (its lower bound)" : " (its upper bound)"));
   }
   return out;
 }

@@ -8,6 +8,7 @@
 
 #include "granevo/calibration/stats.hpp"
 #include "granevo/error.hpp"
+#include "text.hpp"
 
 namespace granevo::calibration {
 
@@ -31,17 +32,8 @@ bool stress_rise_beyond_scatter(const FitSummary& before, const FitSummary& afte
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-std::string fmt(const char* f, double v) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof buffer, f, v);
-  return buffer;
-}
-
-std::string join(const std::vector<std::string>& items, const std::string& sep = ", ") {
-  std::string out;
-  for (const auto& s : items) out += (out.empty() ? "" : sep) + s;
-  return out;
-}
+using detail::fmt;
+using detail::join;
 
 json finite_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
@@ -503,22 +495,13 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
   // A fit that ends at the edge of its parameter range: the data may want a value beyond it,
   // or the calibration seeds are too few to pin it (then the held-out seeds judge a value the
   // data do not support, and experiments stay beyond noise that the true value fits).
-  const std::string edge_words =
-      best.at_range_edge.empty()
-          ? std::string()
-          : " Its fit ends at the edge of the parameter range (" + join(best.at_range_edge, "; ") +
-                "): the data may want a value beyond it, or " + std::to_string(std::max(baseline.n_replicates, 1)) +
-                " seeds per experiment cannot pin it.";
-  auto edge_recommendation = [&]() {
-    if (best.at_range_edge.empty()) return;
-    const int k = std::max(baseline.n_replicates, 1);
-    add_unique(v.recommendations,
-               {"more_seeds", "refit with more seeds per experiment (now " + std::to_string(k) + ", e.g. " +
-                                  std::to_string(k + 1) + "): " + name + "'s fit ends at the edge of its range (" +
-                                  join(best.at_range_edge, "; ") +
-                                  "), where a few noisy seeds can hold it; if it stays there, the range is too narrow "
-                                  "for these data (widen it in a copy of the effect, docs/effects.md)"});
-  };
+  const bool at_edge = !best.at_range_edge.empty();
+  const std::string edge_values = join(best.at_range_edge, "; ");
+  const int seeds_now = std::max(baseline.n_replicates, 1);
+  const std::string edge_words = at_edge ? " Its fit ends at the edge of the parameter range (" + edge_values +
+                                               "): the data may want a value beyond it, or " +
+                                               std::to_string(seeds_now) + " seeds per experiment cannot pin it."
+                                         : std::string();
   auto gain_words = [&]() {
     return best.gain_from.empty() ? std::string()
                                   : " " + fmt("%.0f", 100 * best.gain_share) + " % of the fall of the misfit is in " +
@@ -591,7 +574,13 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
                   gain_words() + " Something else is missing too: " +
                   (best.effects.size() > 1 ? "a third effect, " : "a second effect, ") +
                   "the sample preparation, or a physical effect not among the candidates." + edge_words;
-    edge_recommendation();
+    if (at_edge)
+      add_unique(v.recommendations,
+                 {"more_seeds", "refit with more seeds per experiment (now " + std::to_string(seeds_now) + ", e.g. " +
+                                    std::to_string(seeds_now + 1) + "): " + name + "'s fit ends at the edge of its range (" +
+                                    edge_values +
+                                    "), where a few noisy seeds can hold it; if it stays there, the range is too narrow "
+                                    "for these data (widen it in a copy of the effect, docs/effects.md)"});
     coverage_recommendations({&best}, false);
     return s;
   }

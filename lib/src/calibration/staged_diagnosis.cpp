@@ -18,6 +18,7 @@
 #include "granevo/calibration/stats.hpp"
 #include "granevo/error.hpp"
 #include "staged_diagnosis.hpp"
+#include "text.hpp"
 
 namespace {
 // GRANEVO_DEBUG_STAGED=1 prints the staged strategy's internals to stderr; any other value is
@@ -39,11 +40,6 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-std::string fmt(const char* f, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
 
 // Experiments with the same particle (sphere radius and centres) share a group.
 std::string shape_group(const Experiment& e) {
