@@ -190,35 +190,44 @@ TEST_CASE("improvements within the noise give 'none resolved' and no winner", "[
   CHECK(to_json(s)["verdict"]["effect"].is_null());
 
   // A candidate stopped at screening that could gain a little (bound 4 after its charge,
-  // threshold 10): the verdict says how much less noise would decide it.
+  // threshold 10): the verdict says how much less noise would decide it. Only the part of its
+  // gain above what fitting one parameter to noise gives (1 + 2 sqrt 2 = 3.83 in -2 ln L)
+  // scales with the noise, and a fit to noise still gains about 1 at any noise.
+  FitSummary seedy = base;
+  seedy.noise = {0.8, 0.2, 0.0};  // mostly the simulation's seeds
   CandidateFit weak = candidate("weak", 1, 0.0, 0.0);
   weak.screened_out = true;
   weak.optimistic_gain = 4.0 + std::log(48.0);
-  const Selection w = select_effect(base, {candidate("a", 1, 398.0, 48.0), weak}, rich_coverage());
+  const Selection w = select_effect(seedy, {candidate("a", 1, 398.0, 48.0), weak}, rich_coverage());
   INFO(w.verdict.statement);
   CHECK(w.verdict.kind == "model_fits_within_noise");
   bool says = false;
   for (const auto& r : w.verdict.recommendations)
     if (r.reason.find("to decide weak (at this design it could gain at most 4") == 0) {
       says = true;
-      // (10 + ln 48) / (4 + ln 48) = 1.76 less variance; seeds are half of it: about 45 seeds.
+      // Signal 4 + ln 48 - 3.83 = 4.04; (10 + ln 48 - 1) / 4.04 = 3.18 less variance, 0.314
+      // of today's left, of which the measured sample is 0.2: 6 x 0.8 / 0.114 = about 43 seeds.
+      // (Undiscounted it was (10 + ln 48) / (4 + ln 48) = 1.76 and 14 seeds: the rule that
+      // asked for 19 seeds on hidden capillary bridges, which then did not decide them.)
       CHECK(r.measurement == "more_seeds");
-      CHECK(r.reason.find("run about 45 seeds") != std::string::npos);
+      CHECK(r.reason.find("run about 43 seeds") != std::string::npos);
+      CHECK(r.reason.find("factor 3.2 (counting only the part of the gain, 4.04 of 7.87 in -2 ln L, above what fitting 1 "
+                          "parameter(s) to noise gives)") != std::string::npos);
     }
   CHECK(says);
 
   // Every candidate with a positive bound is named, largest bound first, each with its own
   // reduction: the largest bound need not be the hidden effect (capillary bridges bounded 2.3
-  // behind cohesion's 6.93 on engine data). Bound 2: (10 + ln 48) / (2 + ln 48) = 2.36, more
-  // than the seeds' half of the variance can give: packings about 2.4 times larger. A
-  // candidate that cannot gain at all (bound <= 0) is not named.
+  // behind cohesion's 6.93 on engine data). Bound 2: signal 2.04, (10 + ln 48 - 1) / 2.04 =
+  // 6.3, more than the seeds' 80 % of the variance can give: packings about 6.3 times larger.
+  // A candidate that cannot gain at all (bound <= 0) is not named.
   CandidateFit weaker = candidate("weaker", 1, 0.0, 0.0);
   weaker.screened_out = true;
   weaker.optimistic_gain = 2.0 + std::log(48.0);
   CandidateFit useless = candidate("useless", 1, 0.0, 0.0);
   useless.screened_out = true;
   useless.optimistic_gain = -1.0 + std::log(48.0);
-  const Selection two = select_effect(base, {candidate("a", 1, 398.0, 48.0), weaker, useless, weak}, rich_coverage());
+  const Selection two = select_effect(seedy, {candidate("a", 1, 398.0, 48.0), weaker, useless, weak}, rich_coverage());
   INFO(two.verdict.statement);
   CHECK(two.verdict.kind == "model_fits_within_noise");
   std::vector<const Recommendation*> decide;
@@ -231,7 +240,7 @@ TEST_CASE("improvements within the noise give 'none resolved' and no winner", "[
   CHECK(decide[0]->measurement == "more_seeds");
   CHECK(decide[1]->reason.find("to decide weaker (at this design it could gain at most 2,") == 0);
   CHECK(decide[1]->measurement == "larger_packings");
-  CHECK(decide[1]->reason.find("about 2.4 times larger") != std::string::npos);
+  CHECK(decide[1]->reason.find("about 6.3 times larger") != std::string::npos);
 
   // A base that misses the data with no candidate helping: said so.
   const Selection missing = select_effect(fit(900.0, 550.0), {candidate("a", 1, 899.0, 549.0)}, rich_coverage());
@@ -240,24 +249,34 @@ TEST_CASE("improvements within the noise give 'none resolved' and no winner", "[
 }
 
 TEST_CASE("a hint below the threshold recommends the noise reduction that would resolve it", "[unit][calibration]") {
-  // Gain 6 in -2 ln L: BIC gain 6 - ln 48 = 2.1 < 10. Reaching 10 + ln 48 needs the noise
-  // variance 2.31x smaller.
-  const double needed = (10.0 + std::log(48.0)) / 6.0;
+  // Gain 6 in -2 ln L: BIC gain 6 - ln 48 = 2.1 < 10. Of the 6, 1 + 2 sqrt 2 = 3.83 is what
+  // fitting one parameter to noise gives; the signal 2.17 must reach 10 + ln 48 - 1 (a fit to
+  // noise still gains about 1): the noise variance 5.9x smaller.
+  const double needed = (10.0 + std::log(48.0) - 1.0) / (6.0 - 1.0 - 2.0 * std::sqrt(2.0));
   FitSummary base = fit(400.0, 50.0);
-  base.noise = {0.9, 0.1, 0.0};  // mostly the simulation's seeds: more seeds suffice
+  base.noise = {0.95, 0.05, 0.0};  // mostly the simulation's seeds: more seeds suffice
   Selection s = select_effect(base, {candidate("a", 1, 394.0, 44.0)}, rich_coverage());
   CHECK(s.verdict.kind == "improvement_within_noise");
   REQUIRE(!s.verdict.recommendations.empty());
   CHECK(s.verdict.recommendations[0].measurement == "more_seeds");
-  const int seeds = static_cast<int>(std::ceil(6 * 0.9 / (1.0 / needed - 0.1)));
-  CHECK(seeds == 17);
-  CHECK(s.verdict.recommendations[0].reason.find("about 17 seeds") != std::string::npos);
+  const int seeds = static_cast<int>(std::ceil(6 * 0.95 / (1.0 / needed - 0.05)));
+  CHECK(seeds == 49);
+  CHECK(s.verdict.recommendations[0].reason.find("about 49 seeds") != std::string::npos);
+
+  // With 10 % of the variance the measured sample's, seeds would need 79 (13x today's), and
+  // 5.9x larger packings cost less engine time: those are recommended, the seeds named.
+  base.noise = {0.9, 0.1, 0.0};
+  s = select_effect(base, {candidate("a", 1, 394.0, 44.0)}, rich_coverage());
+  REQUIRE(!s.verdict.recommendations.empty());
+  CHECK(s.verdict.recommendations[0].measurement == "larger_packings");
+  CHECK(s.verdict.recommendations[0].reason.find("about 5.9 times larger") != std::string::npos);
+  CHECK(s.verdict.recommendations[0].reason.find("more seeds alone would need about 79 (now 6)") != std::string::npos);
 
   base.noise = {0.5, 0.5, 0.0};  // half is the measured sample's own scatter: seeds cannot do it
   s = select_effect(base, {candidate("a", 1, 394.0, 44.0)}, rich_coverage());
   REQUIRE(!s.verdict.recommendations.empty());
   CHECK(s.verdict.recommendations[0].measurement == "larger_packings");
-  CHECK(s.verdict.recommendations[0].reason.find("about 2.3 times larger") != std::string::npos);
+  CHECK(s.verdict.recommendations[0].reason.find("about 5.9 times larger") != std::string::npos);
 }
 
 TEST_CASE("per-experiment outcomes and coverage", "[unit][calibration]") {
@@ -418,6 +437,18 @@ TEST_CASE("a lead over the runner-up that rests on one experiment is no lead", "
     CHECK(s.verdict.kind == "ambiguous");
     CHECK(s.verdict.statement.find("the lead over contact (9) rests on e0: without it contact fits better by 6") !=
           std::string::npos);
+    // What it lacks is not less noise (the lead, 9, is already past the margin 6: no "factor
+    // 0.67" reduction) but more experiments like e0.
+    bool repeat = false;
+    for (const auto& r : s.verdict.recommendations) {
+      CHECK(r.measurement != "more_seeds");
+      CHECK(r.measurement != "larger_packings");
+      if (r.measurement == "repeat_experiment") {
+        repeat = true;
+        CHECK(r.reason == "repeat e0, or test more conditions near it: the lead over contact rests on it alone");
+      }
+    }
+    CHECK(repeat);
   }
   {
     const CandidateFit best = spread(candidate("tangential", 1, 320.0, 40.0), {40, 40, 40, 40, 40, 40, 40, 40});

@@ -73,35 +73,63 @@ void add_unique(std::vector<Recommendation>& recs, Recommendation r) {
 }
 
 // Recommends less noise: how far the noise variance must shrink for an improvement `gain`
-// (in -2 ln L) to reach `needed`, and whether seeds alone can do it.
-void noise_recommendations(std::vector<Recommendation>& recs, double gain, double needed, const FitSummary& base) {
-  if (!(gain > 0.0)) return;
-  const double factor = needed / gain;  // the variance must shrink by this factor
-  const double target = 1.0 / factor;   // remaining variance, as a fraction of today's
+// (in -2 ln L) of a fit with `k_fit` free parameters to reach `needed`, and whether seeds
+// alone can do it. Part of a fitted gain is the fit to noise: k parameters fitted to pure
+// noise gain chi2_k, mean k, and that part does not grow when the noise shrinks. Only the rest
+// (the signal) scales with 1 / variance, so the signal is taken as the gain less
+// k + 2 sqrt(2k) (about chi2_k's 95 % quantile: the same "chance" level the verdict uses) and
+// the target is signal / target_fraction + k = needed. Without the discount the rule asked
+// for 19 seeds to decide hidden capillary bridges (bound 2.3 at 2 seeds); 19 seeds raised the
+// bound only to 3.55, and the discounted rule asks for larger samples instead, which is what
+// the 19-seed diagnosis then concluded (docs/effects.md section 7). A gain no larger than the
+// noise-fitting part carries no measurable signal: no reduction can be derived from it.
+// k_fit = 0 (a difference between two fitted candidates, which fit the noise alike) takes the
+// gain as all signal.
+void noise_recommendations(std::vector<Recommendation>& recs, double gain, double needed, const FitSummary& base, int k_fit) {
+  const double noise_fit = k_fit > 0 ? k_fit + 2.0 * std::sqrt(2.0 * k_fit) : 0.0;
+  const double signal = gain - noise_fit;
+  if (!(signal > 0.0) || !(needed > k_fit)) return;
+  const double factor = (needed - k_fit) / signal;  // the variance must shrink by this factor
+  if (!(factor > 1.0)) return;                       // it already would: the noise is not what blocks
+  const double target = 1.0 / factor;                // remaining variance, as a fraction of today's
   const double s = base.noise.simulation_seeds, g = base.noise.measured_sample, m = base.noise.measurement;
   const int k = std::max(base.n_replicates, 1);
-  if (target > g + m && s > 0.0) {
-    const int seeds = static_cast<int>(std::ceil(k * s / (target - g - m)));
+  const std::string counted =
+      k_fit > 0 ? " (counting only the part of the gain, " + fmt("%.3g", signal) + " of " + fmt("%.3g", gain) +
+                      " in -2 ln L, above what fitting " + std::to_string(k_fit) + " parameter(s) to noise gives)"
+                : std::string();
+  // More seeds cost only engine time and keep the lab's data; they are the recommendation
+  // unless they would need more than 10x today's seeds where larger packings need less engine
+  // time (a run's cost grows about linearly with its size): near the floor that the measured
+  // sample sets, the seed count diverges (483 seeds were once asked for).
+  const double size = target > m && s + g > 0.0 ? (s + g) / (target - m) : kInf;
+  const int seeds = target > g + m && s > 0.0 ? static_cast<int>(std::ceil(k * s / (target - g - m))) : 0;
+  const bool seeds_affordable = seeds > 0 && (seeds <= 10 * k || static_cast<double>(seeds) / k <= size);
+  if (seeds_affordable) {
     add_unique(recs, {"more_seeds", "run about " + std::to_string(std::max(seeds, k + 1)) + " seeds per experiment (now " +
                                         std::to_string(k) + "): the noise variance must fall by a factor " +
-                                        fmt("%.2g", factor) + " and " + fmt("%.0f", 100 * s) +
+                                        fmt("%.2g", factor) + counted + " and " + fmt("%.0f", 100 * s) +
                                         " % of it is the simulation's seed scatter"});
     return;
   }
-  if (target > m && s + g > 0.0) {
-    const double size = (s + g) / (target - m);
+  if (std::isfinite(size)) {
+    const std::string why_not_seeds =
+        seeds > 0 ? "more seeds alone would need about " + std::to_string(seeds) + " (now " + std::to_string(k) +
+                        "), since " + fmt("%.0f", 100 * (g + m)) +
+                        " % of it is the measured sample's own scatter and measurement noise"
+                  : "more seeds alone cannot do it since " + fmt("%.0f", 100 * (g + m)) +
+                        " % of it is the measured sample's own scatter and measurement noise";
     add_unique(recs, {"larger_packings",
                       "use packings about " + fmt("%.2g", size) +
                           " times larger (simulated, and measured samples or repeated tests): the noise variance must "
                           "fall by a factor " +
-                          fmt("%.2g", factor) + ", more seeds alone cannot do it since " + fmt("%.0f", 100 * (g + m)) +
-                          " % of it is the measured sample's own scatter and measurement noise (the factor assumes "
-                          "scatter variance ~ 1/size; it falls more slowly in practice)"});
+                          fmt("%.2g", factor) + counted + ", " + why_not_seeds +
+                          " (the factor assumes scatter variance ~ 1/size; it falls more slowly in practice)"});
     return;
   }
   add_unique(recs, {"more_precise_measurements",
                     "measure more precisely or repeat each experiment: the noise variance must fall by a factor " +
-                        fmt("%.2g", factor) + " and measurement noise alone is " + fmt("%.0f", 100 * m) + " % of it"});
+                        fmt("%.2g", factor) + counted + " and measurement noise alone is " + fmt("%.0f", 100 * m) + " % of it"});
 }
 
 }  // namespace
@@ -624,9 +652,16 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
                   ") but cannot be told apart: " + why + ".";
     coverage_recommendations(tied, true);
     if (v.recommendations.empty()) {
-      if (gap > 0.0) noise_recommendations(v.recommendations, gap, o.runner_up_margin, baseline);
+      if (gap > 0.0) noise_recommendations(v.recommendations, gap, o.runner_up_margin, baseline, 0);
       else
         v.statement += " They fit these observables equally well.";
+      // A lead larger than the margin that rests on one experiment: less noise everywhere is
+      // not what it lacks (the "factor" would be below 1), other experiments like it are.
+      for (const auto& f : fragile)
+        add_unique(v.recommendations,
+                   {"repeat_experiment", "repeat " + f.experiment + ", or test more conditions near it: the lead over " +
+                                             (f.rival->effects.size() > 1 ? join(f.rival->effects, "+") : f.rival->effect) +
+                                             " rests on it alone"});
       coverage_recommendations(tied, false);
     }
     return s;
@@ -640,7 +675,7 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
                   " the " + criterion_name(o.criterion) + " gain is " + fmt("%.3g", best.delta_criterion) +
                   ", below the threshold " + fmt("%.3g", o.resolve_threshold) + ": the improvement is within the " +
                   (dispersion > 1.0 ? "noise and the model's discrepancy" : "seed noise") + "; " + base_words + ".";
-    noise_recommendations(v.recommendations, gain / dispersion, o.resolve_threshold + charge, baseline);
+    noise_recommendations(v.recommendations, gain / dispersion, o.resolve_threshold + charge, baseline, best.n_parameters);
     coverage_recommendations(ok, false);
     return s;
   }
@@ -702,7 +737,8 @@ Selection select_effect(const FitSummary& baseline, const std::vector<CandidateF
     for (const auto* w : weak) {
       const double charge = information_criterion(0.0, w->n_parameters, baseline.n_bins, o.criterion);
       std::vector<Recommendation> less_noise;
-      noise_recommendations(less_noise, *w->optimistic_delta + charge, o.resolve_threshold + charge, baseline);
+      noise_recommendations(less_noise, *w->optimistic_delta + charge, o.resolve_threshold + charge, baseline,
+                            w->n_parameters);
       // One entry per candidate (not deduplicated by measurement: each names its own amount).
       for (auto& r : less_noise)
         v.recommendations.push_back({r.measurement, "to decide " + w->effect + " (at this design it could gain at most " +
