@@ -11,8 +11,12 @@ trimers to 2 %; 2 fitting + 2 held-out seeds; candidates friction and rolling re
   slowdown of runs that share the machine's 2 cores (and other users' load).
 Simulated: the serial run's ledger (runs.jsonl: every run's wall time, its batch and
   candidate) replayed on R = 1..63 running ranks: batches run one after another (each
-  depends on the previous one's results), the runs of a batch are handed out in order to
-  the first free rank (the MpiScheduler's rule) with the measured per-run dispatch overhead.
+  depends on the previous one's results), the runs of a batch are handed out to the first
+  free rank with the measured per-run dispatch overhead, in submission order (the
+  MpiScheduler's rule) and, as an alternative rule, longest predicted cost first (LPT on the
+  cost model's `predicted_core_seconds`, recorded with every run). LPT was tried and not
+  adopted: on 9 recorded diagnoses it gained nothing (the prediction correlates ~0.26 with a
+  run's wall time within a batch: what varies is the packing, not the protocol).
   Two batch structures: as recorded (today's diagnose: one batch per minimiser round of one
   candidate) and stage-parallel (the k-th round of every candidate in one batch, as a staged
   diagnosis submits with simulate_batch). Efficiency = sum of run times / (R x makespan),
@@ -62,11 +66,13 @@ def diagnose(granevo, data, out, prefix, extra):
     return wall, runs, verdict
 
 
-def makespan(times, ranks, overhead):
+def makespan(runs, ranks, overhead, lpt):
+    """runs: (wall seconds, predicted core seconds) in submission order."""
+    order = sorted(runs, key=lambda r: -r[1]) if lpt and ranks > 1 else runs
     free = [0.0] * ranks
     heapq.heapify(free)
     end = 0.0
-    for t in times:
+    for t, _ in order:
         start = heapq.heappop(free)
         finish = start + overhead + t
         end = max(end, finish)
@@ -74,16 +80,23 @@ def makespan(times, ranks, overhead):
     return end
 
 
-def simulate(batches, ranks, overhead):
-    total_work = sum(sum(b) for b in batches)
-    span = sum(makespan(b, ranks, overhead) for b in batches)
+def simulate(batches, ranks, overhead, lpt):
+    work = lambda b: sum(t for t, _ in b)
+    total_work = sum(work(b) for b in batches)
+    span = sum(makespan(b, ranks, overhead, lpt) for b in batches)
     full = [b for b in batches if len(b) >= ranks]
-    full_work = sum(sum(b) for b in full)
-    full_span = sum(makespan(b, ranks, overhead) for b in full)
+    full_work = sum(work(b) for b in full)
+    full_span = sum(makespan(b, ranks, overhead, lpt) for b in full)
     return {"ranks": ranks, "makespan_s": span, "efficiency": total_work / (ranks * span) if span else None,
             "batches_with_more_runs_than_ranks": len(full),
             "efficiency_while_more_runs_than_ranks": full_work / (ranks * full_span) if full_span else None,
             "share_of_work_in_those_batches": full_work / total_work if total_work else None}
+
+
+def run_times(r):
+    """A run's (wall seconds, predicted core seconds); without a prediction (an old ledger) the
+    LPT replay falls back to submission order for it."""
+    return (r["wall_seconds"], r.get("predicted_core_seconds", 0.0))
 
 
 def main():
@@ -127,7 +140,7 @@ def main():
     gap = max(0.0, (span - sum(r["wall_seconds"] for r in runs)) / len(runs))
     recorded = OrderedDict()
     for r in order:
-        recorded.setdefault((r["session"], r["batch"]), []).append(r["wall_seconds"])
+        recorded.setdefault((r["session"], r["batch"]), []).append(run_times(r))
     # Stage-parallel: candidates side by side, the k-th batch of every candidate together.
     rounds = {}  # candidate -> its batches in order
     for r in order:
@@ -136,21 +149,22 @@ def main():
     for r in order:
         c = r.get("candidate", "")
         k = list(rounds[c]).index((r["session"], r["batch"]))
-        staged.setdefault(("base", k) if not c else ("candidates", k), []).append(r["wall_seconds"])
+        staged.setdefault(("base", k) if not c else ("candidates", k), []).append(run_times(r))
     # A plan at the size of issue 11 (ASSUMED structure, not a recorded run): 12 experiments x
     # 4 seeds = 48 runs per model evaluation; base + held-out base; screening of 8 candidates at
     # 2 values in one batch; 3 refinement rounds of 3 survivors; held-out validation of 3
     # finalists. Run times drawn (fixed seed) from the measured ones.
     import random
     rng = random.Random(11)
-    times = [r["wall_seconds"] for r in runs]
+    times = [run_times(r) for r in runs]
     plan = [96, 8 * 2 * 48, 3 * 48, 3 * 48, 3 * 48, 3 * 48]
     structures = {"as recorded": list(recorded.values()), "stage-parallel": list(staged.values()),
                   "issue-11 plan (assumed, 12 experiments x 4 seeds)": [[rng.choice(times) for _ in range(n)] for n in plan]}
     simulated = {}
     for name, batches in structures.items():
         simulated[name] = {"batches": len(batches), "runs_per_batch": [len(b) for b in batches],
-                           "ranks": [simulate(batches, R, gap) for R in (1, 2, 4, 8, 16, 32, 63)]}
+                           "ranks": [simulate(batches, R, gap, False) for R in (1, 2, 4, 8, 16, 32, 63)],
+                           "ranks_longest_predicted_first": [simulate(batches, R, gap, True) for R in (1, 2, 4, 8, 16, 32, 63)]}
     result = {"benchmark": "parallel efficiency of a diagnosis on the run service",
               "provenance": {"commit": commit(), "load_before": load_before, "load_after": loadavg(),
                              "machine_reference": machine, "cores": os.cpu_count(),
@@ -160,7 +174,8 @@ def main():
               "run_wall_seconds": {"mean": sum(r["wall_seconds"] for r in runs) / len(runs),
                                    "min": min(r["wall_seconds"] for r in runs), "max": max(r["wall_seconds"] for r in runs)},
               "simulated": simulated,
-              "goal": "efficiency >= 85 % while there are more runs than ranks"}
+              "goal": "efficiency >= 85 % while there are more runs than ranks",
+              "dispatch_rule": "ranks: submission order (the scheduler's rule); ranks_longest_predicted_first: LPT on the predicted core seconds, an alternative tried and not adopted"}
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as f:
         json.dump(result, f, indent=1)
@@ -168,10 +183,11 @@ def main():
         print(f"{m['configuration']:>14}: {m['wall_seconds']:7.1f} s wall, speedup {m['speedup']:.2f}, efficiency "
               f"{100 * m['efficiency']:.0f} %, busy {100 * m['busy_fraction']:.0f} %")
     for name, s in simulated.items():
-        line = ", ".join(f"R={x['ranks']}: {100 * x['efficiency']:.0f} %"
-                         + (f" ({100 * x['efficiency_while_more_runs_than_ranks']:.0f} %)" if x['efficiency_while_more_runs_than_ranks'] else "")
-                         for x in s["ranks"])
-        print(f"simulated, {name} ({s['batches']} batches): {line}")
+        for key, rule in (("ranks", "in submission order"), ("ranks_longest_predicted_first", "longest predicted first")):
+            line = ", ".join(f"R={x['ranks']}: {100 * x['efficiency']:.0f} %"
+                             + (f" ({100 * x['efficiency_while_more_runs_than_ranks']:.0f} %)" if x['efficiency_while_more_runs_than_ranks'] else "")
+                             for x in s[key])
+            print(f"simulated, {name} ({s['batches']} batches), {rule}: {line}")
     print("wrote", args.out)
     shutil.rmtree(work, ignore_errors=True)
 
