@@ -425,3 +425,32 @@ TEST_CASE("hidden elastic-plastic contacts: resolved with the cycle past the pea
   CHECK_FALSE(best["raises_stress_error"].get<bool>());
   check_no_hollow_winner(d);
 }
+
+// Issue 13: the honest-verdict rules still resolve a contact-elasticity change when the design
+// supports it. A softer tangential spring (k_t / k_n 0.06 for the stock 0.2) on the cycled
+// design above at 100, 150 and 200 kPa, compressed past the peak with 3 + 3 seeds: the design of
+// hidden_new_effects.py --case soft_kt --final-strain 0.03 --seeds 3 (lab seed 1000), there with
+// the whole library: resolved, fitted 0.0548, BIC gain 294, all three experiments fixed
+// (2026-12-24; without the cycle also resolved, 0.0643, BIC gain 51.5: a softer k_t shows in the
+// monotonic curve too). Here with the effects that ranked next there (damping, friction) and
+// the contact-elasticity mimics. The 150-grain monotonic test above stays "partially explains"
+// at 2 % strain: this is the design that resolves it.
+TEST_CASE("a hidden soft tangential spring: resolved with the cycle past the peak and three seeds",
+          "[dem][calibration][hidden]") {
+  Design design = elastic_plastic_design(0.03);
+  design.pressures_Pa = {100e3, 150e3, 200e3};
+  design.seeds = 3;
+  const ModelSpec truth = design.base.with({"tangential_stiffness_ratio", {{"ratio", 0.06}}});
+  const json d = diagnose_hidden("soft_kt_resolved", truth, "tangential_stiffness_ratio,damping,friction,hertz,elastic_plastic",
+                                 1000, design);
+  INFO(d["verdict"].dump());
+  CHECK(d["verdict"]["kind"] == "resolved");
+  CHECK(d["verdict"]["effect"] == "tangential_stiffness_ratio");
+  const json& best = check_ranked_first(d, "tangential_stiffness_ratio");
+  REQUIRE(best["parameters"]["ratio"].is_number());
+  CHECK(best["parameters"]["ratio"].get<double>() > 0.04);
+  CHECK(best["parameters"]["ratio"].get<double>() < 0.1);
+  CHECK(best["modulus_error_after"].get<double>() < 0.6 * best["modulus_error_before"].get<double>());
+  CHECK_FALSE(best["raises_stress_error"].get<bool>());
+  check_no_hollow_winner(d);
+}
