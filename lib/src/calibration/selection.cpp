@@ -72,6 +72,14 @@ void add_unique(std::vector<Recommendation>& recs, Recommendation r) {
   recs.push_back(std::move(r));
 }
 
+// What fitting k parameters to pure noise gains in -2 ln L, exceeded about 5 % of the time:
+// chi2_k's mean k plus two of its standard deviations sqrt(2k) (k = 0 counts as 1 under the
+// root). The verdict's "chance" level, and the part of a bound that less noise does not grow.
+double noise_fit_gain(int k) { return k + 2.0 * std::sqrt(2.0 * std::max(k, 1)); }
+
+// A ranked entry's name in verdicts: "a+b" for a pair.
+std::string ranked_name(const RankedEffect& r) { return r.effects.size() > 1 ? join(r.effects, "+") : r.effect; }
+
 // Recommends less noise: how far the noise variance must shrink for an improvement `gain`
 // (in -2 ln L) of a fit with `k_fit` free parameters to reach `needed`, and whether seeds
 // alone can do it. Part of a fitted gain is the fit to noise: k parameters fitted to pure
@@ -86,7 +94,7 @@ void add_unique(std::vector<Recommendation>& recs, Recommendation r) {
 // k_fit = 0 (a difference between two fitted candidates, which fit the noise alike) takes the
 // gain as all signal.
 void noise_recommendations(std::vector<Recommendation>& recs, double gain, double needed, const FitSummary& base, int k_fit) {
-  const double noise_fit = k_fit > 0 ? k_fit + 2.0 * std::sqrt(2.0 * k_fit) : 0.0;
+  const double noise_fit = k_fit > 0 ? noise_fit_gain(k_fit) : 0.0;
   const double signal = gain - noise_fit;
   if (!(signal > 0.0) || !(needed > k_fit)) return;
   const double factor = (needed - k_fit) / signal;  // the variance must shrink by this factor
@@ -114,11 +122,9 @@ void noise_recommendations(std::vector<Recommendation>& recs, double gain, doubl
   }
   if (std::isfinite(size)) {
     const std::string why_not_seeds =
-        seeds > 0 ? "more seeds alone would need about " + std::to_string(seeds) + " (now " + std::to_string(k) +
-                        "), since " + fmt("%.0f", 100 * (g + m)) +
-                        " % of it is the measured sample's own scatter and measurement noise"
-                  : "more seeds alone cannot do it since " + fmt("%.0f", 100 * (g + m)) +
-                        " % of it is the measured sample's own scatter and measurement noise";
+        (seeds > 0 ? "more seeds alone would need about " + std::to_string(seeds) + " (now " + std::to_string(k) + "), since "
+                   : std::string("more seeds alone cannot do it since ")) +
+        fmt("%.0f", 100 * (g + m)) + " % of it is the measured sample's own scatter and measurement noise";
     add_unique(recs, {"larger_packings",
                       "use packings about " + fmt("%.2g", size) +
                           " times larger (simulated, and measured samples or repeated tests): the noise variance must "
@@ -477,7 +483,7 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
   if (bounded) gap = std::min(gap, best.delta_criterion - *bounded->optimistic_delta);
   const double gain = baseline.neg2_log_likelihood - best.misfit_after;  // before the parameter charge
   const double charge = information_criterion(0.0, best.n_parameters, n, o.criterion);
-  const double chance = best.n_parameters + 2.0 * std::sqrt(2.0 * std::max(best.n_parameters, 1));
+  const double chance = noise_fit_gain(best.n_parameters);
   const bool strong = best.delta_criterion >= o.resolve_threshold;
   // The lead over a fitted rival must not rest on one experiment: without any single one the
   // winner must still fit better (leave-one-experiment-out). Near-degenerate candidates (three
@@ -572,7 +578,7 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
 
   if (strong && clear && honest && fixes_some && best.leaves.empty() && best.remaining_failures.empty()) {
     v.resolved = true;
-    v.effect = best.effects.size() > 1 ? join(best.effects, "+") : best.effect;
+    v.effect = ranked_name(best);
     v.kind = "resolved";
     v.statement = name + " " + (best.effects.size() > 1 ? "is" : "is") + " resolved: it improves the " +
                   criterion_name(o.criterion) + " by " + fmt("%.3g", best.delta_criterion) + " (threshold " +
@@ -634,7 +640,7 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
     for (const auto& f : fragile)
       if (std::find(tied.begin(), tied.end(), f.rival) == tied.end()) tied.push_back(f.rival);
     std::vector<std::string> names;
-    for (const auto* r : tied) names.push_back(r->effects.size() > 1 ? join(r->effects, "+") : r->effect);
+    for (const auto* r : tied) names.push_back(ranked_name(*r));
     if (bound_blocks) names.push_back(bounded->effect + " (screened, not excluded: it could gain up to " +
                                       fmt("%.3g", *bounded->optimistic_delta) + ")");
     v.kind = "ambiguous";
@@ -642,7 +648,7 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
                           ? "the runner-up is only " + fmt("%.3g", gap) + " behind (margin " + fmt("%.3g", o.runner_up_margin) + ")"
                           : std::string();
     for (const auto& f : fragile) {
-      const std::string rn = f.rival->effects.size() > 1 ? join(f.rival->effects, "+") : f.rival->effect;
+      const std::string rn = ranked_name(*f.rival);
       why += (why.empty() ? "" : "; ") + std::string("the lead over ") + rn + " (" +
              fmt("%.3g", best.delta_criterion - f.rival->delta_criterion) + ") rests on " + f.experiment + ": without it " + rn +
              " fits better by " + fmt("%.3g", -f.lead_without);
@@ -660,8 +666,7 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
       for (const auto& f : fragile)
         add_unique(v.recommendations,
                    {"repeat_experiment", "repeat " + f.experiment + ", or test more conditions near it: the lead over " +
-                                             (f.rival->effects.size() > 1 ? join(f.rival->effects, "+") : f.rival->effect) +
-                                             " rests on it alone"});
+                                             ranked_name(*f.rival) + " rests on it alone"});
       coverage_recommendations(tied, false);
     }
     return s;
