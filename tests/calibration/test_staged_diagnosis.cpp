@@ -146,6 +146,32 @@ TEST_CASE("the staged diagnosis carries a response over from smaller, noisier sc
   CHECK(rho_strong < 0.1);
 }
 
+TEST_CASE("the screening packings are ones every screened candidate can run", "[unit][calibration]") {
+  // As the engine refuses 64 polydisperse trimers (lateral plates under 1.25 of the largest
+  // sphere's diameter) where it takes 64 monodisperse ones: here 'stiffening' at any value
+  // needs 130 particles. The screening design must be sized for it, not for the base model
+  // alone (else every screening run of that candidate fails and it is never screened).
+  struct Picky : testing::AnalyticSimulator {
+    std::string check(const Experiment& e, const ModelSpec& m) override {
+      return m.find("stiffening") && e.n_particles < 130 ? "too few particles for stiffening" : "";
+    }
+  } sim;
+  sim.size_effects = true;
+  const Dataset data = testing::synthetic_dataset(sim, ModelSpec{}.with({"stiffening", {{"factor", 0.8}}}), true);
+  const Diagnosis d = diagnose(sim, data, {}, testing::analytic_effects(), never_called, staged());
+  REQUIRE(d.ok);
+  INFO(d.selection.verdict.statement);
+  for (const auto& e : d.screening_design["experiments"]) {
+    CHECK(e["n_particles"].get<int>() >= 130);
+    CHECK(e["n_particles"].get<int>() < 150);  // the smallest that passes, found in steps of 3 %
+  }
+  CHECK(ranked(d, "stiffening").status == "fitted");
+  CHECK(d.selection.ranking[0].effect == "stiffening");
+  const RunCostModel cost = [](const Experiment& e, const ModelSpec&) { return 0.01 * e.n_particles; };
+  const DiagnosisPlan plan = plan_diagnosis(sim, data, {}, testing::analytic_effects(), staged(), cost, 2);
+  CHECK(plan.screening_design["experiments"] == d.screening_design["experiments"]);
+}
+
 TEST_CASE("the staged diagnosis names a pair when two effects are hidden", "[unit][calibration]") {
   testing::AnalyticSimulator sim;
   const ModelSpec truth = ModelSpec{}.with({"strengthening", {{"ratio", 0.4}}}).with({"dilatancy", {{"rate", 8.0}}});

@@ -82,13 +82,30 @@ std::vector<std::vector<double>> screening_points(const std::vector<double>& x_o
   return out;
 }
 
+ModelSpec with_effect_at(const ModelSpec& base, const EffectDescription& effect, const std::vector<double>& x) {
+  const ParameterSpace space({effect});
+  ModelSpec m = base;
+  for (const auto& s : space.settings(space.from_normalised(x))) m = m.with(s);
+  return m;
+}
+
 }  // namespace
 
 // The screening design: per shape group the lowest, a middle and the highest pressure (all
 // experiments when a group has three or fewer, or without pressure_subset), each at the
 // smallest packing >= particle_fraction x its count (and min_particles) the simulator accepts.
+std::vector<ModelSpec> screened_models(const ModelSpec& base, const std::vector<EffectDescription>& candidates, int points) {
+  std::vector<ModelSpec> out;
+  for (const auto& effect : candidates) {
+    if (base.find(effect.name)) continue;
+    for (const auto& x : screening_points(ParameterSpace({effect}).initial_normalised(), points))
+      out.push_back(with_effect_at(base, effect, x));
+  }
+  return out;
+}
+
 Dataset screening_dataset(ExperimentSimulator& sim, const Dataset& data, const ModelSpec& base, const ScreeningDesign& sd,
-                          json* info) {
+                          const std::vector<ModelSpec>& screened, json* info) {
   std::map<std::string, std::vector<std::size_t>> groups;
   for (std::size_t i = 0; i < data.experiments.size(); ++i) groups[shape_group(data.experiments[i])].push_back(i);
   std::set<std::size_t> chosen;
@@ -124,8 +141,12 @@ Dataset screening_dataset(ExperimentSimulator& sim, const Dataset& data, const M
     while (true) {
       e.n_particles = n;
       why = sim.check(e, base);
+      // Every screened model must run at this size too: a size spread of 1.15 needs wider
+      // lateral plates than the base's spheres (64 polydisperse trimers fail the engine's
+      // plate-width check where 64 monodisperse ones pass).
+      for (std::size_t m = 0; m < screened.size() && why.empty(); ++m) why = sim.check(e, screened[m]);
       if (why.empty() || n >= full) break;
-      n = std::min(full, std::max(n + 1, static_cast<int>(std::ceil(n * 1.15))));
+      n = std::min(full, std::max(n + 1, static_cast<int>(std::ceil(n * 1.03))));
     }
     if (!why.empty()) e.n_particles = full;
     design["experiments"].push_back({{"id", e.id}, {"n_particles", e.n_particles}, {"full_n_particles", full}});
@@ -240,8 +261,9 @@ struct Staged {
   std::vector<ScreenedExperiment> screened;
   bool screening_ok = false;
 
-  void make_screening_design() {
-    screen = screening_dataset(sim, data, base, o.staged.screening, &d.screening_design);
+  void make_screening_design(const std::vector<EffectDescription>& candidates) {
+    screen = screening_dataset(sim, data, base, o.staged.screening, screened_models(base, candidates, o.staged.screening.points),
+                               &d.screening_design);
     screen_eval = o.calibration.evaluation;
     screen_eval.reference_noise.reset();
     const int k = std::max(1, std::min<int>(o.staged.screening.seeds, static_cast<int>(screen_eval.seeds.size())));
@@ -774,7 +796,7 @@ Diagnosis diagnose_staged(ExperimentSimulator& simulator, const Dataset& dataset
       s.held_out.reference_noise = std::make_shared<const NoiseModel>(d.validation_baseline.comparison.noise);
   }
   s.make_target();
-  s.make_screening_design();
+  s.make_screening_design(candidates);
   s.screen_base();
   s.screen_candidates(candidates);
   if (!s.screening_ok) {
@@ -855,13 +877,6 @@ double batch_wall(double core, int evaluations, int runs_each, int concurrency) 
   return core / std::max(1, std::min(concurrency, runs_each * evaluations));
 }
 
-ModelSpec with_effect_at(const ModelSpec& base, const EffectDescription& effect, const std::vector<double>& x) {
-  const ParameterSpace space({effect});
-  ModelSpec m = base;
-  for (const auto& s : space.settings(space.from_normalised(x))) m = m.with(s);
-  return m;
-}
-
 }  // namespace
 
 DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, const ModelSpec& base,
@@ -900,7 +915,7 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
   // The cost of one full-design evaluation of a candidate, at its middle value.
   auto candidate_cost = [&](const EffectDescription& e, int seeds) {
     std::vector<double> mid(e.parameters.size(), 0.5);
-    return evaluation_cost(data, with_effect_at(base, e, mid), seeds, cost);
+    return evaluation_cost(data, detail::with_effect_at(base, e, mid), seeds, cost);
   };
   const int n = static_cast<int>(candidates.size());
   if (o.strategy == DiagnosisStrategy::Exhaustive) {
@@ -923,7 +938,9 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
     add(cal, E * K);
     if (V > 0) add(val, E * V);
   } else {
-    const Dataset screen = detail::screening_dataset(sim, data, base, o.staged.screening, &plan.screening_design);
+    const Dataset screen = detail::screening_dataset(sim, data, base, o.staged.screening,
+                                                     detail::screened_models(base, candidates, o.staged.screening.points),
+                                                     &plan.screening_design);
     const int S = static_cast<int>(screen.experiments.size());
     const int Ks = std::max(1, std::min(o.staged.screening.seeds, K));
     bool same_as_full = true;  // screening packings identical to the base's: cache hits
@@ -945,7 +962,7 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
           for (int k = 0; k < o.staged.screening.points; ++k) pts.push_back(std::vector<double>(e.parameters.size(), k == 0 ? 1.0 : 0.5));
         return pts;
       }();
-      for (const auto& x : points) c += evaluation_cost(screen, with_effect_at(base, e, x), Ks, cost);
+      for (const auto& x : points) c += evaluation_cost(screen, detail::with_effect_at(base, e, x), Ks, cost);
       sc.runs += static_cast<int>(points.size()) * S * Ks;
       sc.core_seconds += c;
       items.push_back({"screen " + e.name, c});
