@@ -263,6 +263,14 @@ std::vector<std::string> saved_command_line(const std::string& dir, const std::v
       j["arguments"].empty())
     throw InputError(file.string() + ": arguments: must be the saved command line (a non-empty list)");
   std::vector<std::string> line = j["arguments"].get<std::vector<std::string>>();
+  // The folder resumed is the one given, not the one the command was first run in: a copy
+  // (moved to another machine, or resumed to try other verdict rules on the same runs) must
+  // not write into its original.
+  const std::string here = fs::absolute(fs::path(dir)).lexically_normal().string();
+  for (std::size_t i = 0; i < line.size(); ++i) {
+    if (line[i] == "--out" && i + 1 < line.size()) line[i + 1] = here;
+    else if (line[i].rfind("--out=", 0) == 0) line[i] = "--out=" + here;
+  }
   const std::string cwd = j.value("cwd", "");
   if (!cwd.empty()) {
     std::error_code ec;

@@ -196,3 +196,26 @@ TEST_CASE("granevo resume DIR re-runs the command saved in DIR/command.json, cam
   CHECK_THAT(r.err, Catch::Contains("holds no campaign"));
   fs::remove_all(dir);
 }
+
+TEST_CASE("granevo resume of a copied folder writes into the copy, not the original", "[calibration][dem]") {
+  // The saved command names the folder it was first run in (--out); a copy resumed elsewhere
+  // (another machine, or to try other verdict rules on the same finished runs) must neither
+  // read nor write the original. --estimate writes plan.json and exits: nothing runs.
+  const fs::path dir = fs::temp_directory_path() / ("granevo_resume_copy_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const fs::path original = dir / "original", copy = dir / "copy";
+  fs::create_directories(copy);
+  const std::string data = std::string(GRANEVO_SOURCE_DIR) + "/examples/datasets/trimer_hidden_friction";
+  io::write_json(copy / "command.json", {{"format", "granevo.command"},
+                                         {"command", "diagnose"},
+                                         {"arguments", {"diagnose", data, "--out", original.string(), "--estimate", "--seeds", "2"}},
+                                         {"cwd", dir.string()}});
+  const auto r = testing::run_cli({"resume", copy.string(), "--quiet"});
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  CHECK(fs::exists(copy / "plan.json"));
+  CHECK_FALSE(fs::exists(original));
+  CHECK(io::read_json(copy / "plan.json")["runs"].get<int>() > 0);
+  fs::remove_all(dir);
+}
+
