@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <iostream>
+#include <optional>
 
 #include "calibration_cli.hpp"
 #include "commands.hpp"
@@ -143,20 +144,38 @@ int run_diagnose(const CalibrationArgs& a) {
     s.service->progress().set_candidate(who.size() > 60 ? who.substr(0, 57) + "..." : who);
   };
   const auto started = std::chrono::steady_clock::now();
+  // After screening the forecast replaces the plan's assumed number of refined candidates.
+  o.run_cost = session_cost_model(s);
+  std::optional<calibration::DiagnosisForecast> forecast;
+  o.on_forecast = [&](const calibration::DiagnosisForecast& f) {
+    forecast = f;
+    std::string who;
+    for (const auto& n : f.refined) who += (who.empty() ? "" : ", ") + n;
+    char line[320];
+    std::snprintf(line, sizeof line, "forecast after screening: %d runs, %.3f core-h in all (plan: %d, %.3f); refine %s%s",
+                  f.runs, f.core_seconds / 3600.0, plan.runs, plan.core_seconds / 3600.0, who.empty() ? "none" : who.c_str(),
+                  f.pairs ? ", then one pair" : "");
+    progress(a, "diagnose", line);
+    s.service->progress().set_total(std::max(f.runs, f.runs_done));
+  };
   o.on_progress = [&](const calibration::DiagnosisProgress& p) {
-    // ETA: the plan's remaining runs, its cost per run corrected by what the finished runs
-    // actually cost, at the core-seconds per second seen so far.
+    // ETA: the plan's remaining runs (the forecast's once the screening has ended), its cost
+    // per run corrected by what the finished runs actually cost, at the core-seconds per
+    // second seen so far.
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    const int planned_runs = p.runs_done <= plan.runs ? plan.runs : plan.runs_max;
-    const double planned_core = p.runs_done <= plan.runs ? plan.core_seconds : plan.core_seconds_max;
+    const int expected_runs = forecast ? forecast->runs : plan.runs;
+    const double expected_core = forecast ? forecast->core_seconds : plan.core_seconds;
+    const int planned_runs = p.runs_done <= expected_runs ? expected_runs : std::max(plan.runs_max, p.runs_done);
+    const double planned_core = p.runs_done <= expected_runs ? expected_core : plan.core_seconds_max;
     const double predicted_so_far = planned_core * p.runs_done / std::max(1, planned_runs);
     const double correction = predicted_so_far > 0.0 && p.core_seconds > 0.0 ? p.core_seconds / predicted_so_far : 1.0;
     const double rate = wall > 0.0 ? p.core_seconds / wall : 0.0;
     const double left = std::max(0.0, planned_core - predicted_so_far) * correction;
     const double eta = rate > 0.0 ? left / rate : -1.0;
     char line[256];
-    std::snprintf(line, sizeof line, "stage %s%s%s: %d / %d runs planned (<= %d), %.3f core-h spent, ETA %s", p.stage.c_str(),
-                  p.candidate.empty() ? "" : ", ", p.candidate.c_str(), p.runs_done, plan.runs, plan.runs_max,
+    std::snprintf(line, sizeof line, "stage %s%s%s: %d / %d runs %s (<= %d), %.3f core-h spent, ETA %s", p.stage.c_str(),
+                  p.candidate.empty() ? "" : ", ", p.candidate.c_str(), p.runs_done, expected_runs,
+                  forecast ? "forecast" : "planned", plan.runs_max,
                   p.core_seconds / 3600.0, duration_text(eta).c_str());
     progress(a, "diagnose", line);
   };

@@ -72,6 +72,14 @@ TEST_CASE("the staged diagnosis finds a hidden effect with the exhaustive verdic
   WARN("analytic hidden strengthening: exhaustive " << full_runs << " runs, staged " << staged_runs << " runs");
   CHECK(staged_runs * 3 < full_runs);
   CHECK(d.runs == staged_runs);
+  // The forecast after screening: the refinement's stopping rule on the screening's predictions.
+  REQUIRE(d.forecast.made);
+  WARN("forecast " << d.forecast.runs << " runs (refine " << d.forecast.refined.size() << ", pairs " << d.forecast.pairs
+                   << "), spent " << d.runs);
+  CHECK(d.forecast.refined.front() == "strengthening");
+  CHECK_FALSE(d.forecast.pairs);
+  CHECK(d.forecast.runs_done < d.forecast.runs);
+  CHECK(std::abs(d.forecast.runs - d.runs) <= 0.3 * d.runs);
   // The others were stopped at screening, each with its bound and the reason.
   int screened_out = 0;
   for (const auto& r : d.selection.ranking)

@@ -326,6 +326,17 @@ json to_json(const CalibrationResult& r) {
   return j;
 }
 
+json to_json(const DiagnosisForecast& f) {
+  return {{"runs", f.runs},
+          {"core_seconds", f.core_seconds},
+          {"core_hours", f.core_seconds / 3600.0},
+          {"runs_done", f.runs_done},
+          {"core_hours_done", f.core_seconds_done / 3600.0},
+          {"refined", f.refined},
+          {"pairs", f.pairs},
+          {"cost_correction", f.cost_correction}};
+}
+
 json to_json(const Diagnosis& d) {
   json stages = json::array();
   for (const auto& st : d.stages)
@@ -352,6 +363,7 @@ json to_json(const Diagnosis& d) {
                            {"runs", c.runs},
                            {"core_seconds", c.core_seconds}});
     j["screening"] = {{"design", d.screening_design}, {"candidates", screening}};
+    if (d.forecast.made) j["forecast"] = to_json(d.forecast);
   }
   if (!d.ok) return j;
   const json s = to_json(d.selection);

@@ -454,6 +454,13 @@ std::string diagnosis_report(const Dataset& dataset, const ModelSpec& base, cons
     out << (i ? "; " : "") << (names.empty() ? "?" : names) << " " << c.evaluations;
   }
   out << ". Total engine time " << fmt(d.core_seconds / 3600.0, 3) << " core-hours, " << d.runs << " runs asked for (cache hits included).\n\n";
+  if (d.forecast.made) {
+    std::string who;
+    for (const auto& n : d.forecast.refined) who += (who.empty() ? "" : ", ") + n;
+    out << "Forecast when the screening ended (" << fmt(d.forecast.core_seconds_done / 3600.0, 3) << " core-hours spent): "
+        << d.forecast.runs << " runs, " << fmt(d.forecast.core_seconds / 3600.0, 3) << " core-hours in all, refining "
+        << (who.empty() ? "none" : who) << (d.forecast.pairs ? ", then one pair" : "") << ".\n\n";
+  }
   out << failures_section(d.failures, d.baseline.comparison);
   return out.str();
 }

@@ -674,6 +674,61 @@ struct Staged {
     }
   }
 
+  // ---- the forecast after screening (DiagnosisForecast): refine_loop's stopping rule run on
+  // the screening's predictions.
+  void make_forecast() {
+    DiagnosisForecast& f = d.forecast;
+    f.made = true;
+    f.runs_done = d.runs;
+    f.core_seconds_done = d.core_seconds;
+    const StageRecord* b = nullptr;
+    for (const auto& st : d.stages)
+      if (st.name == "base") b = &st;
+    const double per_run = b && b->runs > 0 ? b->core_seconds / b->runs : 0.0;
+    auto predicted = [&](const ModelSpec& m, std::size_t seeds) {
+      double c = 0.0;
+      for (const auto& e : data.experiments) c += static_cast<double>(seeds) * o.run_cost(e, m);
+      return c;
+    };
+    if (o.run_cost && b) {
+      const double p = predicted(base, fit_eval.seeds.size());
+      if (p > 0.0 && b->core_seconds > 0.0) f.cost_correction = b->core_seconds / p;
+    }
+    const int E = static_cast<int>(data.experiments.size());
+    const int K = static_cast<int>(fit_eval.seeds.size()), V = validate ? static_cast<int>(held_out.seeds.size()) : 0;
+    auto add = [&](const ModelSpec& m, int evaluations) {
+      const int runs = evaluations * E * K + (V > 0 ? E * V : 0);
+      f.runs += runs;
+      if (o.run_cost) {
+        f.core_seconds += f.cost_correction * (evaluations * predicted(m, fit_eval.seeds.size()) +
+                                               (V > 0 ? predicted(m, held_out.seeds.size()) : 0.0));
+      } else {
+        f.core_seconds += per_run * runs;
+      }
+    };
+    std::vector<Candidate*> order;
+    for (auto& c : singles)
+      if (!c.failed && c.summary.usable && !c.refined) order.push_back(&c);
+    std::stable_sort(order.begin(), order.end(), [&](const Candidate* a, const Candidate* x) { return bound_of(*a) > bound_of(*x); });
+    double best = -kInf;
+    const Candidate* leader = nullptr;
+    for (Candidate* c : order) {
+      const double need = best >= o.selection.resolve_threshold ? best - o.selection.runner_up_margin : o.selection.resolve_threshold;
+      if (bound_of(*c) < need) break;
+      if (o.staged.max_refined > 0 && static_cast<int>(f.refined.size()) >= o.staged.max_refined) break;
+      f.refined.push_back(c->name);
+      const int evaluations = c->effects.size() == 1 && c->k == 1 ? std::min(2, std::max(1, o.staged.refinements)) : 1;
+      add(model_at(*c, c->values_at(c->fit.x)), evaluations);
+      const double judged = c->fit.gain / optimistic_dispersion(*c) - c->charge;
+      if (judged > best) best = judged, leader = c;
+    }
+    f.pairs = o.staged.forward && o.staged.max_pairs > 0 && best < o.selection.resolve_threshold && leader;
+    if (f.pairs) add(model_at(*leader, leader->values_at(leader->fit.x)), 1);  // one pair, costed as its first effect
+    f.runs += f.runs_done;
+    f.core_seconds += f.core_seconds_done;
+    if (o.on_forecast) o.on_forecast(f);
+  }
+
   // ---- pairs (forward selection)
   void forward_step() {
     const Candidate* best = nullptr;
@@ -814,6 +869,7 @@ Diagnosis diagnose_staged(ExperimentSimulator& simulator, const Dataset& dataset
         c.responses = {c.own.front().get()};
       }
   }
+  if (s.screening_ok) s.make_forecast();
   s.refine_loop(s.singles, "refine", options.staged.max_refined);
 
   // The verdict on the single effects decides whether pairs are tried.

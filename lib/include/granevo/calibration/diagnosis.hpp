@@ -183,6 +183,29 @@ struct DiagnosisProgress {
   double core_seconds = 0.0;
 };
 
+/// Staged: what the rest of a diagnosis is expected to cost once the screening has ended, and
+/// its bounds are known (the plan before the first run can only assume a number of refined
+/// candidates). The refinement is forecast by running the refinement's own stopping rule on
+/// the screening's predictions: candidates in the order of their bound, each predicted to
+/// gain what its response model predicts at its best (not its optimistic bound), until no
+/// bound can reach what the verdict would then need. Expected evaluations: 2 per
+/// one-parameter candidate (the mean over 16 recorded diagnoses was 2.1 of at most 3), 1
+/// otherwise, and one held-out evaluation each; one pair when no single candidate is
+/// predicted to resolve. Totals include what was spent before.
+struct DiagnosisForecast {
+  bool made = false;
+  int runs = 0;                ///< expected engine runs of the whole diagnosis
+  double core_seconds = 0.0;   ///< expected core-seconds of the whole diagnosis
+  int runs_done = 0;           ///< at the forecast (base and screening)
+  double core_seconds_done = 0.0;
+  std::vector<std::string> refined;  ///< the candidates expected to be refined, in order
+  bool pairs = false;                ///< a pair expected (no single candidate predicted to resolve)
+  /// Measured / predicted core time of the runs so far, applied to the rest (1 without a
+  /// cost model: the rest is then costed at the base model's measured cost per run).
+  double cost_correction = 1.0;
+};
+[[nodiscard]] nlohmann::json to_json(const DiagnosisForecast& f);
+
 /// One candidate's screening: its predicted best, what it could gain at most, and whether
 /// it went on to the full design.
 struct ScreeningSummary {
@@ -225,6 +248,11 @@ struct DiagnosisOptions {
   /// Staged: called before each batch of evaluations with its stage, the candidates it
   /// evaluates (joined with ", ") and the engine runs it asks for (the progress line's stage).
   std::function<void(const std::string& stage, const std::string& candidates, long runs)> on_stage;
+  /// Staged: predicted core-seconds of one engine run (the plan's cost model), for the
+  /// forecast after screening; unset: the base model's measured cost per run.
+  std::function<double(const Experiment& experiment, const ModelSpec& model)> run_cost;
+  /// Staged: called once the screening has ended, with the forecast of the whole diagnosis.
+  std::function<void(const DiagnosisForecast&)> on_forecast;
   void validate() const;
 };
 
@@ -247,6 +275,7 @@ struct Diagnosis {
   nlohmann::json screening_design = nlohmann::json::object();
   std::vector<ScreeningSummary> screening;
   std::vector<StageRecord> stages;
+  DiagnosisForecast forecast;  ///< staged, after screening (made = false otherwise)
   int runs = 0;  ///< engine runs asked for (cache hits included)
 };
 
