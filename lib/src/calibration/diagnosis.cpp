@@ -334,7 +334,7 @@ json to_json(const DiagnosisForecast& f) {
           {"core_hours_done", f.core_seconds_done / 3600.0},
           {"refined", f.refined},
           {"pairs", f.pairs},
-          {"cost_correction", f.cost_correction}};
+          {"core_seconds_correction", f.cost_correction}};
 }
 
 json to_json(const Diagnosis& d) {
