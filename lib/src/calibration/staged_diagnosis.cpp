@@ -636,18 +636,28 @@ struct Staged {
 
   // Refines, best bound first, every candidate whose bound can still change the verdict: reach
   // the resolve threshold, or come within the runner-up margin of the best judged so far.
-  void refine_loop(std::vector<Candidate>& list, const std::string& stage_name, int limit) {
+  // The candidates still to refine, largest bound first.
+  std::vector<Candidate*> by_bound(std::vector<Candidate>& list) const {
     std::vector<Candidate*> order;
     for (auto& c : list)
       if (!c.failed && c.summary.usable && !c.refined) order.push_back(&c);
     std::stable_sort(order.begin(), order.end(), [&](const Candidate* a, const Candidate* b) { return bound_of(*a) > bound_of(*b); });
+    return order;
+  }
+  // What a candidate's bound must reach to be worth refining, given the best judged so far:
+  // the resolve threshold, or once something is resolved, the runner-up margin below it.
+  double needed(double best) const {
+    return best >= o.selection.resolve_threshold ? best - o.selection.runner_up_margin : o.selection.resolve_threshold;
+  }
+
+  void refine_loop(std::vector<Candidate>& list, const std::string& stage_name, int limit) {
+    const std::vector<Candidate*> order = by_bound(list);
     int refined = 0;
     for (std::size_t at = 0; at < order.size(); ++at) {
       Candidate& c = *order[at];
       const double disp = dispersion();
       const double best = std::max(best_judged(singles, disp), best_judged(pairs, disp));
-      const double need = best >= o.selection.resolve_threshold ? best - o.selection.runner_up_margin
-                                                                : o.selection.resolve_threshold;
+      const double need = needed(best);
       const double bound = bound_of(c);
       if (bound < need) {
         for (std::size_t rest = at; rest < order.size(); ++rest) {
@@ -706,15 +716,10 @@ struct Staged {
         f.core_seconds += per_run * runs;
       }
     };
-    std::vector<Candidate*> order;
-    for (auto& c : singles)
-      if (!c.failed && c.summary.usable && !c.refined) order.push_back(&c);
-    std::stable_sort(order.begin(), order.end(), [&](const Candidate* a, const Candidate* x) { return bound_of(*a) > bound_of(*x); });
     double best = -kInf;
     const Candidate* leader = nullptr;
-    for (Candidate* c : order) {
-      const double need = best >= o.selection.resolve_threshold ? best - o.selection.runner_up_margin : o.selection.resolve_threshold;
-      if (bound_of(*c) < need) break;
+    for (Candidate* c : by_bound(singles)) {
+      if (bound_of(*c) < needed(best)) break;
       if (o.staged.max_refined > 0 && static_cast<int>(f.refined.size()) >= o.staged.max_refined) break;
       f.refined.push_back(c->name);
       const int evaluations = c->effects.size() == 1 && c->k == 1 ? std::min(2, std::max(1, o.staged.refinements)) : 1;
