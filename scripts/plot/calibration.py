@@ -134,18 +134,30 @@ def residuals(data, out):
 def ranking(data, out):
     rank = data.get("ranking", [])
     names = [r["effect"] for r in rank]
-    delta = [r["delta_criterion"] if r.get("delta_criterion") is not None else 0.0 for r in rank]
+    # A candidate stopped at screening (staged diagnosis) has no measured delta, only the
+    # bound it could reach at most: drawn as an open, hatched bar labelled "<= bound", never
+    # as a measured 0.
+    bound = [r.get("optimistic_delta_criterion") if r.get("delta_criterion") is None else None for r in rank]
+    delta = [r["delta_criterion"] if r.get("delta_criterion") is not None else (b if b is not None else 0.0)
+             for r, b in zip(rank, bound)]
     fig, ax = plt.subplots(figsize=(7.5, 0.45 * len(names) + 2.2))
     y = list(range(len(names)))[::-1]
     cols = ["tab:green" if d >= 10 else ("tab:orange" if d > 0 else "tab:grey") for d in delta]
-    ax.barh(y, delta, color=cols)
+    for yi, d, c, b in zip(y, delta, cols, bound):
+        if b is None:
+            ax.barh([yi], [d], color=c)
+        else:
+            ax.barh([yi], [d], facecolor="none", edgecolor="tab:grey", hatch="//", lw=0.8)
     # One candidate far below the base (a grid that overshoots) would squash the rest: a
     # symmetric log axis keeps the threshold region readable; every bar is labelled.
     wide = bool(delta) and max(abs(d) for d in delta) > 200
     if wide:
         ax.set_xscale("symlog", linthresh=10)
-    for yi, d in zip(y, delta):
-        ax.text(d, yi, " %.3g " % d, va="center", ha="left" if d >= 0 else "right", fontsize=7)
+    for yi, d, b in zip(y, delta, bound):
+        if b is None:
+            ax.text(d, yi, " %.3g " % d, va="center", ha="left" if d >= 0 else "right", fontsize=7)
+        else:  # right of zero even for a negative bound, clear of the names
+            ax.text(max(d, 0.0), yi, " <= %.3g (screened out) " % d, va="center", ha="left", fontsize=7)
     ax.set_yticks(y)
     ax.set_yticklabels(names, fontsize=8)
     ax.axvline(10, color="k", ls="--", lw=0.8)
