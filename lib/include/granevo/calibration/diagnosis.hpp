@@ -189,7 +189,7 @@ struct DiagnosisProgress {
 /// the screening's predictions: candidates in the order of their bound, each predicted to
 /// gain what its response model predicts at its best (not its optimistic bound), until no
 /// bound can reach what the verdict would then need. Expected evaluations: 2 per
-/// one-parameter candidate (the mean over 16 recorded diagnoses was 2.1 of at most 3), 1
+/// one-parameter candidate (the mean of 37 in 11 recorded diagnoses was 2.1 of at most 3), 1
 /// otherwise, and one held-out evaluation each; one pair when no single candidate is
 /// predicted to resolve. Totals include what was spent before.
 struct DiagnosisForecast {
