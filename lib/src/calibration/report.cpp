@@ -8,6 +8,7 @@
 
 #include "granevo/calibration/preparation.hpp"
 #include "granevo/calibration/selection.hpp"
+#include "text.hpp"
 
 namespace granevo::calibration {
 
@@ -455,8 +456,7 @@ std::string diagnosis_report(const Dataset& dataset, const ModelSpec& base, cons
   }
   out << ". Total engine time " << fmt(d.core_seconds / 3600.0, 3) << " core-hours, " << d.runs << " runs asked for (cache hits included).\n\n";
   if (d.forecast.made) {
-    std::string who;
-    for (const auto& n : d.forecast.refined) who += (who.empty() ? "" : ", ") + n;
+    const std::string who = detail::join(d.forecast.refined);
     out << "Forecast when the screening ended (" << fmt(d.forecast.core_seconds_done / 3600.0, 3) << " core-hours spent): "
         << d.forecast.runs << " runs, " << fmt(d.forecast.core_seconds / 3600.0, 3) << " core-hours in all, refining "
         << (who.empty() ? "none" : who) << (d.forecast.pairs ? ", then one pair" : "") << ".\n\n";

@@ -82,6 +82,12 @@ std::vector<std::vector<double>> screening_points(const std::vector<double>& x_o
   return out;
 }
 
+double evaluation_cost(const Dataset& data, const ModelSpec& model, int seeds, const RunCostModel& cost) {
+  double c = 0.0;
+  for (const auto& e : data.experiments) c += seeds * cost(e, model);
+  return c;
+}
+
 ModelSpec with_effect_at(const ModelSpec& base, const EffectDescription& effect, const std::vector<double>& x) {
   const ParameterSpace space({effect});
   ModelSpec m = base;
@@ -695,23 +701,17 @@ struct Staged {
     for (const auto& st : d.stages)
       if (st.name == "base") b = &st;
     const double per_run = b && b->runs > 0 ? b->core_seconds / b->runs : 0.0;
-    auto predicted = [&](const ModelSpec& m, std::size_t seeds) {
-      double c = 0.0;
-      for (const auto& e : data.experiments) c += static_cast<double>(seeds) * o.run_cost(e, m);
-      return c;
-    };
-    if (o.run_cost && b) {
-      const double p = predicted(base, fit_eval.seeds.size());
-      if (p > 0.0 && b->core_seconds > 0.0) f.cost_correction = b->core_seconds / p;
-    }
     const int E = static_cast<int>(data.experiments.size());
     const int K = static_cast<int>(fit_eval.seeds.size()), V = validate ? static_cast<int>(held_out.seeds.size()) : 0;
+    if (o.run_cost && b) {
+      const double p = evaluation_cost(data, base, K, o.run_cost);
+      if (p > 0.0 && b->core_seconds > 0.0) f.cost_correction = b->core_seconds / p;
+    }
     auto add = [&](const ModelSpec& m, int evaluations) {
       const int runs = evaluations * E * K + (V > 0 ? E * V : 0);
       f.runs += runs;
       if (o.run_cost) {
-        f.core_seconds += f.cost_correction * (evaluations * predicted(m, fit_eval.seeds.size()) +
-                                               (V > 0 ? predicted(m, held_out.seeds.size()) : 0.0));
+        f.core_seconds += f.cost_correction * evaluation_cost(data, m, evaluations * K + V, o.run_cost);
       } else {
         f.core_seconds += per_run * runs;
       }
@@ -925,12 +925,6 @@ void StagedOptions::validate() const {
 
 namespace {
 
-double evaluation_cost(const Dataset& data, const ModelSpec& model, int seeds, const RunCostModel& cost) {
-  double c = 0.0;
-  for (const auto& e : data.experiments) c += seeds * cost(e, model);
-  return c;
-}
-
 // Wall time of `evaluations` evaluations of `runs_each` runs costing `core` core-seconds in
 // all, each evaluation a batch that at most `concurrency` runs share.
 double batch_wall(double core, int evaluations, int runs_each, int concurrency) {
@@ -964,7 +958,7 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
     plan.stages.push_back(std::move(st));
   };
   std::vector<std::pair<std::string, double>> items;
-  const double base_cost = evaluation_cost(data, base, 1, cost);  // one seed of every experiment
+  const double base_cost = detail::evaluation_cost(data, base, 1, cost);  // one seed of every experiment
   add({"base", "the base model on " + std::to_string(K) + " fit seeds", E * K, E * K, 0, K * base_cost, K * base_cost}, E * K);
   items.push_back({"base model, fit seeds", K * base_cost});
   if (V > 0) {
@@ -976,7 +970,7 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
   // The cost of one full-design evaluation of a candidate, at its middle value.
   auto candidate_cost = [&](const EffectDescription& e, int seeds) {
     std::vector<double> mid(e.parameters.size(), 0.5);
-    return evaluation_cost(data, detail::with_effect_at(base, e, mid), seeds, cost);
+    return detail::evaluation_cost(data, detail::with_effect_at(base, e, mid), seeds, cost);
   };
   const int n = static_cast<int>(candidates.size());
   if (o.strategy == DiagnosisStrategy::Exhaustive) {
@@ -1006,7 +1000,7 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
     const int Ks = std::max(1, std::min(o.staged.screening.seeds, K));
     bool same_as_full = true;  // screening packings identical to the base's: cache hits
     for (const auto& e : screen.experiments) same_as_full = same_as_full && e.n_particles == data.experiment(e.id).n_particles;
-    const double screen_base = evaluation_cost(screen, base, Ks, cost);
+    const double screen_base = detail::evaluation_cost(screen, base, Ks, cost);
     add({"screening_base", "the base model on the screening design (" + std::to_string(S) + " experiments x " +
                                std::to_string(Ks) + " seeds" + (same_as_full ? ", the fit seeds' packings: cached)" : ")"),
          S * Ks, S * Ks, same_as_full ? S * Ks : 0, same_as_full ? 0.0 : screen_base, same_as_full ? 0.0 : screen_base},
@@ -1023,7 +1017,7 @@ DiagnosisPlan plan_diagnosis(ExperimentSimulator& sim, const Dataset& data, cons
           for (int k = 0; k < o.staged.screening.points; ++k) pts.push_back(std::vector<double>(e.parameters.size(), k == 0 ? 1.0 : 0.5));
         return pts;
       }();
-      for (const auto& x : points) c += evaluation_cost(screen, detail::with_effect_at(base, e, x), Ks, cost);
+      for (const auto& x : points) c += detail::evaluation_cost(screen, detail::with_effect_at(base, e, x), Ks, cost);
       sc.runs += static_cast<int>(points.size()) * S * Ks;
       sc.core_seconds += c;
       items.push_back({"screen " + e.name, c});

@@ -228,6 +228,10 @@ struct ScreeningSummary {
   double core_seconds = 0.0;        ///< its screening runs
 };
 
+/// Predicted core-seconds of one engine run of `experiment` (at its particle count) under
+/// `model`: the caller binds the run service's cost model.
+using RunCostModel = std::function<double(const Experiment& experiment, const ModelSpec& model)>;
+
 struct DiagnosisOptions {
   DiagnosisStrategy strategy = DiagnosisStrategy::Staged;
   StagedOptions staged;
@@ -250,7 +254,7 @@ struct DiagnosisOptions {
   std::function<void(const std::string& stage, const std::string& candidates, long runs)> on_stage;
   /// Staged: predicted core-seconds of one engine run (the plan's cost model), for the
   /// forecast after screening; unset: the base model's measured cost per run.
-  std::function<double(const Experiment& experiment, const ModelSpec& model)> run_cost;
+  RunCostModel run_cost;
   /// Staged: called once the screening has ended, with the forecast of the whole diagnosis.
   std::function<void(const DiagnosisForecast&)> on_forecast;
   void validate() const;
@@ -288,9 +292,6 @@ struct Diagnosis {
                                  const std::vector<EffectDescription>& candidates, const Minimiser& minimiser,
                                  const DiagnosisOptions& options = {});
 
-/// Predicted core-seconds of one engine run of `experiment` (at its particle count) under
-/// `model`: the caller binds the run service's cost model.
-using RunCostModel = std::function<double(const Experiment& experiment, const ModelSpec& model)>;
 
 /// One stage of a diagnosis before it runs: fixed stages exactly, adaptive ones (refinement,
 /// validation, pairs) as expected and at most.
