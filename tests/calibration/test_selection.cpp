@@ -1,5 +1,6 @@
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <random>
 
 #include "granevo/calibration/selection.hpp"
 
@@ -78,6 +79,74 @@ TEST_CASE("a true one-parameter effect beats a two-parameter one with the same f
   REQUIRE(!s.verdict.recommendations.empty());
   CHECK(s.verdict.recommendations[0].measurement == "volumetric_strain");
   CHECK(s.verdict.recommendations[0].reason.find("two_param") != std::string::npos);
+}
+
+// diagnose_12's exhaustive run (12 experiments of 8 bins, k_t / k_n fitted at 0.0617 for a
+// true 0.06) left tri_p030k at chi2 26.0 (p = 0.0011) on the held-out seeds and read "partially
+// explains": one experiment of twelve below 0.01 happens to a complete model 11 % of the time.
+TEST_CASE("whether a winner leaves an experiment beyond noise is judged over all experiments (Holm)", "[unit][calibration]") {
+  auto summary = [](const std::vector<double>& chi2, double neg2ll, double error) {
+    FitSummary f;
+    f.neg2_log_likelihood = neg2ll;
+    f.n_bins = 8 * static_cast<int>(chi2.size());
+    f.stress_rmse_rel = error;
+    f.n_replicates = 4;
+    f.noise = {0.5, 0.5, 0.0};
+    for (std::size_t i = 0; i < chi2.size(); ++i) {
+      f.chi2 += chi2[i];
+      f.experiments.push_back({std::string("e").append(std::to_string(i)), chi2[i], 8, error, {}, 0.0, 0.0});
+    }
+    return f;
+  };
+  DataCoverage cov = rich_coverage();
+  cov.n_experiments = 12;
+  const FitSummary base = summary(std::vector<double>(12, 30.0), 500.0, 0.2);
+  auto judged = [&](const std::vector<double>& after) {
+    CandidateFit c;
+    c.effect = "soft_spring";
+    c.n_parameters = 1;
+    c.parameters["ratio"] = 0.06;
+    c.signatures = {"small_strain_modulus"};
+    c.after = summary(after, 300.0, 0.1);
+    return select_effect(base, {c}, cov);
+  };
+  std::vector<double> after(12, 6.0);
+  after[0] = 26.0;  // p = 0.00105 alone; Holm-adjusted over 12: 0.0126
+  {
+    const Selection s = judged(after);
+    const auto& r = s.ranking[0];
+    CHECK(r.experiments[0].p_after == Approx(0.00105).epsilon(0.02));
+    CHECK(r.experiments[0].p_after_adjusted == Approx(12 * r.experiments[0].p_after));
+    CHECK(r.leaves.empty());
+    CHECK(s.verdict.kind == "resolved");
+    CHECK(s.verdict.statement.find("every experiment is within noise after it (Holm-adjusted over 12)") != std::string::npos);
+  }
+  after[0] = 40.0;  // p = 2.6e-6: beyond noise however many experiments there are
+  {
+    const Selection s = judged(after);
+    CHECK(s.ranking[0].leaves == std::vector<std::string>{"e0"});
+    CHECK(s.verdict.kind == "partially_explains");
+  }
+  // A complete model (every experiment's chi2 drawn from chi2 with 8 degrees of freedom):
+  // how often is some experiment "left beyond noise"? Raw p < 0.01 in one of 12: 1 - 0.99^12
+  // = 11.4 %; Holm: at most 1 %.
+  std::mt19937_64 rng(20261225);
+  std::chi_squared_distribution<double> chi2_8(8.0);
+  int flagged = 0, raw_flagged = 0;
+  const int families = 2000;
+  for (int k = 0; k < families; ++k) {
+    for (auto& x : after) x = chi2_8(rng);
+    const Selection s = judged(after);
+    flagged += s.ranking[0].leaves.empty() ? 0 : 1;
+    bool raw = false;
+    for (const auto& x : s.ranking[0].experiments) raw = raw || x.p_after < 0.01;
+    raw_flagged += raw ? 1 : 0;
+  }
+  const double rate = static_cast<double>(flagged) / families, raw_rate = static_cast<double>(raw_flagged) / families;
+  INFO("family-wise rate " << rate << ", per-experiment rule " << raw_rate);
+  CHECK(raw_rate > 0.08);
+  CHECK(raw_rate < 0.15);
+  CHECK(rate < 0.016);
 }
 
 TEST_CASE("a clear winner that leaves experiments beyond noise only partially explains", "[unit][calibration]") {

@@ -402,7 +402,7 @@ std::string diagnosis_report(const Dataset& dataset, const ModelSpec& base, cons
   out << ". "
       << criterion_name(s.criterion) << " = -2 ln L + k ln n (n = " << s.baseline.n_bins
       << " misfit bins); delta > 0 is better than the base (" << fmt(s.baseline_criterion, 5) << "); resolved needs delta >= 10, "
-         "a lead of >= 6 over the runner-up, lower stress and small-strain modulus errors and every experiment within noise"
+         "a lead of >= 6 over the runner-up, lower stress and small-strain modulus errors and every experiment within noise (Holm-adjusted p >= 0.01)"
       << (s.dispersion > 1.0 ? "; misfit differences are divided by the model discrepancy " + fmt(s.dispersion, 3) +
                                    " (the best model's chi2 per degree of freedom)"
                              : std::string())

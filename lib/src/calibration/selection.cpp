@@ -341,10 +341,19 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
       r.delta_criterion = gain / dispersion - charge;
       r.criterion = s.baseline_criterion - r.delta_criterion;
       r.experiments = experiment_outcomes(baseline, c.after, o);
-      for (const auto& x : r.experiments) {
+      // "Every experiment within noise after it" is one claim about all E experiments: judged
+      // per experiment at fit_alpha it fails for a complete model with probability
+      // 1 - (1 - fit_alpha)^E (11 % at 12 experiments). Holm's step-down adjustment keeps that
+      // family-wise rate at fit_alpha; the per-experiment fixed / worsened labels stay raw.
+      std::vector<double> p_after;
+      for (const auto& x : r.experiments) p_after.push_back(x.p_after);
+      const std::vector<double> adjusted = holm_adjust(p_after);
+      for (std::size_t i = 0; i < r.experiments.size(); ++i) {
+        auto& x = r.experiments[i];
+        x.p_after_adjusted = adjusted[i];
         if (x.change == ExperimentChange::Fixed) r.fixes.push_back(x.id);
         if (x.change == ExperimentChange::Worsened) r.worsens.push_back(x.id);
-        if (x.p_after < o.fit_alpha) r.leaves.push_back(x.id);
+        if (x.p_after_adjusted < o.fit_alpha) r.leaves.push_back(x.id);
       }
       r.remaining_failures = c.remaining_failures;
       r.at_range_edge = c.at_range_edge;
@@ -589,7 +598,8 @@ Selection select_effect_rules(const FitSummary& baseline, const std::vector<Cand
                           : std::string()) +
                   "; " + errors_words() + ". It fixes " +
                   (best.fixes.empty() ? std::string("no experiment outright (none was beyond noise)") : join(best.fixes)) +
-                  "; every experiment is within noise after it." + edge_words;
+                  "; every experiment is within noise after it (Holm-adjusted over " + std::to_string(best.experiments.size()) +
+                  ")." + edge_words;
     if (phi_unmeasured)
       add_unique(v.recommendations, {"initial packing fraction (density at the start of shear) of every sample",
                                      "it would show whether the samples were prepared as the model assumes (the "
@@ -785,6 +795,7 @@ json to_json(const Selection& s) {
                              {"n_bins", x.n_bins},
                              {"p_before", x.p_before},
                              {"p_after", x.p_after},
+                             {"p_after_adjusted", x.p_after_adjusted},
                              {"error_before", x.error_before},
                              {"error_after", x.error_after},
                              {"misfit_before", x.misfit_before},

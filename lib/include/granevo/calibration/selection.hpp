@@ -109,7 +109,9 @@ struct SelectionOptions {
   double resolve_threshold = 10.0;
   /// ... and criterion(runner-up) - criterion(best) >= runner_up_margin (6: "strong").
   double runner_up_margin = 6.0;
-  /// An experiment is within noise when P(chi2_n >= chi2) >= fit_alpha.
+  /// An experiment is within noise when P(chi2_n >= chi2) >= fit_alpha. Whether a candidate
+  /// leaves any experiment beyond noise is judged on the p-values Holm-adjusted over its
+  /// experiments (family-wise rate fit_alpha); fixed / worsened use the raw p-values.
   double fit_alpha = 0.01;
   /// Per-experiment chi2 change that counts as improved / worsened.
   double experiment_delta_chi2 = 4.0;
@@ -155,6 +157,9 @@ struct ExperimentOutcome {
   double chi2_before = 0.0, chi2_after = 0.0;
   int n_bins = 0;
   double p_before = 1.0, p_after = 1.0;
+  /// p_after, Holm-adjusted over the candidate's experiments: an experiment is "left beyond
+  /// noise" (RankedEffect::leaves) when this is below fit_alpha.
+  double p_after_adjusted = 1.0;
   double error_before = 0.0, error_after = 0.0;  ///< stress_rmse_rel
   double misfit_before = 0.0, misfit_after = 0.0;  ///< this experiment's -2 ln L (ExperimentFit::neg2_log_likelihood)
   ExperimentChange change = ExperimentChange::Unchanged;
