@@ -69,7 +69,7 @@ def run(args, log):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--hidden", default="tangential_stiffness_ratio:ratio=0.06", help="EFFECT:PARAMETER=VALUE switched on in the data")
+    ap.add_argument("--hidden", default="tangential_stiffness_ratio:ratio=0.06", help="EFFECT:PARAMETER=VALUE switched on in the data ('none': the stock model)")
     ap.add_argument("--seeds", type=int, default=4, help="fit seeds (granevo diagnose's default 4)")
     ap.add_argument("--budget", type=int, default=8, help="evaluations per candidate, exhaustive strategy (default 8)")
     ap.add_argument("--strategies", default="exhaustive,staged", help="comma-separated: exhaustive, staged")
@@ -84,6 +84,13 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--validation-seeds", type=int, default=None, help="held-out seeds (default: as many as --seeds; 0: none)")
     ap.add_argument("--reuse-data", action="store_true", help="keep a dataset already synthesized from the same spec")
+    ap.add_argument("--collect", action="store_true",
+                    help="run nothing: report the diagnoses already in the work folder (e.g. one finished by granevo resume); "
+                         "wall time and core-hours from their ledgers, the plan from their plan.json")
+    ap.add_argument("--lab-seed", type=int, default=None, help="seed of the lab packings and noise (default: the synthesizer's)")
+    ap.add_argument("--cycles", default="", help="unload-reload cycles of every experiment, 'AT:AMPLITUDE,...' in strain (default: none)")
+    ap.add_argument("--cycle-strain-step", type=float, default=None, help="reading interval inside the cycles (default: the synthesizer's)")
+    ap.add_argument("--protocol", default="{}", help="JSON merged into the base (and lab) protocol, e.g. '{\"loading\": {\"rate_rule\": \"strain-rate\"}}'")
     ap.add_argument("--measured-to", type=float, default=None,
                     help="diagnose only the readings up to this axial strain (as if the lab had stopped there)")
     ap.add_argument("--out", default=os.path.join(ROOT, "scripts", "bench", "calibration", "results", "diagnose_12.json"))
@@ -93,14 +100,25 @@ def main():
     pressures = [float(x) for x in a.pressures.split(",") if x]
     os.makedirs(work, exist_ok=True)
     effect, params = parse_hidden(a.hidden)
+    protocol = json.loads(json.dumps(BASE_PROTOCOL))
+    for key, value in json.loads(a.protocol).items():
+        protocol.setdefault(key, {}).update(value)
+    cycles = [[float(v) for v in c.split(":")] for c in a.cycles.split(",") if c]
     spec = {
         "name": "diagnose-12",
         "description": "Benchmark dataset of scripts/bench/calibration/diagnose_12.py.",
-        "model": {"protocol": BASE_PROTOCOL, "effects": [{"name": effect, "parameters": params}]},
+        "model": {"protocol": protocol, "effects": [] if effect == "none" else [{"name": effect, "parameters": params}]},
         "experiments": [{"id": "%s_p%03dk" % (s, p / 1e3), "shape": s, "confining_pressure_Pa": p, "n_particles": a.particles,
                          "strain_rate_per_s": a.strain_rate, "final_strain": a.final_strain} for s in shapes for p in pressures],
         "measurement": {"strain_step": 0.0005, "stress_noise_Pa": 1000, "volumetric_noise": 0.0002, "samples": a.lab_samples},
     }
+    if a.lab_seed is not None:
+        spec["measurement"]["seed"] = a.lab_seed
+    if a.cycle_strain_step is not None:
+        spec["measurement"]["cycle_strain_step"] = a.cycle_strain_step
+    for x in spec["experiments"]:
+        if cycles:
+            x["unload_reload"] = [{"at_strain": c[0], "amplitude": c[1]} for c in cycles]
     spec_path = os.path.join(work, "spec.json")
     data = os.path.join(work, "data")
     reuse = a.reuse_data and os.path.isfile(os.path.join(data, "manifest.json")) and os.path.isfile(spec_path) \
@@ -108,7 +126,7 @@ def main():
     with open(spec_path, "w") as f:
         json.dump(spec, f, indent=1)
     with open(os.path.join(work, "base_model.json"), "w") as f:
-        json.dump({"protocol": BASE_PROTOCOL}, f)
+        json.dump({"protocol": protocol}, f)
     print(f"synthesizing {len(spec['experiments'])} experiments with hidden {a.hidden} ...", flush=True)
     loads = []
     stop = threading.Event()
@@ -120,6 +138,8 @@ def main():
 
     sampler = threading.Thread(target=sample_load, daemon=True)
     sampler.start()
+    if a.collect and not reuse:
+        sys.exit("--collect: no dataset synthesized from this spec in " + data + " (run without --collect, or with the same options)")
     if reuse:
         print("  (reusing the dataset synthesized earlier from the same spec)", flush=True)
         gen_wall, gen_cpu = None, None
@@ -151,13 +171,26 @@ def main():
         args = ["diagnose", diagnosed, "--model", os.path.join(work, "base_model.json"), "--out", out, "--seeds", str(a.seeds)] + \
             validation + ["--budget", str(a.budget), "--measured-sample-factor", repr(1.0 / a.lab_samples), "--jobs", str(a.jobs),
                           "--strategy", strategy] + a.extra.split()
-        if os.path.isdir(out):
-            subprocess.run(["rm", "-rf", out], check=True)
-        plan = json.loads(subprocess.run([GRANEVO] + args + ["--estimate", "--json"], capture_output=True, text=True,
-                                         check=True).stdout)
-        print(f"diagnosing with the whole effect library, {strategy} strategy (seeds {a.seeds}, budget {a.budget}); "
-              f"planned {plan['runs']} runs, {plan['core_hours']:.3f} core-hours ...", flush=True)
-        wall, cpu = run(args, os.path.join(work, "diagnose_%s.log" % strategy))
+        sessions = None
+        if a.collect:
+            if not os.path.isfile(os.path.join(out, "diagnosis.json")):
+                sys.exit(f"--collect: {out} has no diagnosis.json (unfinished: granevo resume {out})")
+            plan = json.load(open(os.path.join(out, "plan.json")))
+            # Wall time: each session's last finished run, summed over the sessions of the ledger;
+            # core time: the engine's, the only one a resumed diagnosis keeps.
+            last = {}
+            for line in open(os.path.join(out, "runs.jsonl")):
+                r = json.loads(line)
+                last[r.get("session", 0)] = max(last.get(r.get("session", 0), 0.0), r.get("finished_s", 0.0))
+            wall, cpu, sessions = sum(last.values()), None, len(last)
+        else:
+            if os.path.isdir(out):
+                subprocess.run(["rm", "-rf", out], check=True)
+            plan = json.loads(subprocess.run([GRANEVO] + args + ["--estimate", "--json"], capture_output=True, text=True,
+                                             check=True).stdout)
+            print(f"diagnosing with the whole effect library, {strategy} strategy (seeds {a.seeds}, budget {a.budget}); "
+                  f"planned {plan['runs']} runs, {plan['core_hours']:.3f} core-hours ...", flush=True)
+            wall, cpu = run(args, os.path.join(work, "diagnose_%s.log" % strategy))
         d = json.load(open(os.path.join(out, "diagnosis.json")))
         ranking = [{k: r.get(k) for k in ("effect", "parameters", "status", "stage", "message", "error_before", "error_after",
                                           "misfit_before", "misfit_after", "modulus_error_before", "modulus_error_after",
@@ -165,7 +198,8 @@ def main():
                    for r in d["ranking"]]
         engine = d.get("engine", {})
         runs[strategy] = {
-            "wall_seconds": wall, "core_seconds_process_tree": cpu, "core_hours_process_tree": cpu / 3600.0,
+            "wall_seconds": wall, "core_seconds_process_tree": cpu, "core_hours_process_tree": cpu / 3600.0 if cpu is not None else None,
+            "sessions": sessions,
             "engine": engine, "runs_asked": d.get("runs"), "stages": d.get("stages"),
             "plan": {"runs": plan["runs"], "runs_max": plan["runs_max"], "core_hours": plan["core_hours"],
                      "core_hours_max": plan["core_hours_max"], "stages": plan["stages"]},
@@ -174,7 +208,7 @@ def main():
             "verdict": d["verdict"], "criterion": d["criterion"], "dispersion": d.get("dispersion"), "ranking": ranking,
             "screening": d.get("screening"),
         }
-        print(f"  {strategy}: {wall / 60:.1f} min wall, {cpu / 3600:.3f} core-hours (process tree), engine "
+        print(f"  {strategy}: {wall / 60:.1f} min wall, {(cpu if cpu is not None else float('nan')) / 3600:.3f} core-hours (process tree), engine "
               f"{engine.get('core_hours', float('nan')):.3f} core-hours in {engine.get('runs')} runs "
               f"({engine.get('cache_hits')} cached); verdict: {d['verdict']['statement']}", flush=True)
     stop.set()
@@ -189,6 +223,10 @@ def main():
         "budget_per_candidate": a.budget,
         "particles": a.particles,
         "lab_samples": a.lab_samples,
+        "lab_seed": a.lab_seed,
+        "unload_reload_cycles": [{"at_strain": c[0], "amplitude": c[1]} for c in cycles],
+        "protocol": protocol,
+        "extra_arguments": a.extra,
         "final_strain": a.final_strain,
         "measured_to_strain": a.measured_to,
         "jobs": a.jobs,
