@@ -128,10 +128,15 @@ int run_diagnose(const CalibrationArgs& a) {
     const calibration::ParameterSpace space({s.bound_library.get(effects)});
     progress(a, "diagnose", "  " + effects + " " + step_line(space, step));
   };
-  // The plan, before the first run.
+  // The plan, before the first run. A resumed diagnosis (its ledger holds runs) plans again,
+  // for its ETA, with the cost model corrected on this machine's runs; plan.json keeps the
+  // plan made before the first run (what plan-vs-spent comparisons need) and the new one goes
+  // to plan_resumed.json.
   const calibration::DiagnosisPlan plan =
       calibration::plan_diagnosis(*s.simulator, s.dataset, s.model, candidates, o, session_cost_model(s), s.service->concurrency());
-  io::write_json(s.out / "plan.json", calibration::to_json(plan));
+  const bool resumed = s.service->ledger_runs_at_open() > 0 && fs::exists(s.out / "plan.json");
+  const json first_plan = resumed ? io::read_json(s.out / "plan.json") : calibration::to_json(plan);
+  io::write_json(s.out / (resumed ? "plan_resumed.json" : "plan.json"), calibration::to_json(plan));
   if (a.estimate) {
     if (a.json) std::cout << calibration::to_json(plan).dump(2) << "\n";
     else std::cout << calibration::plan_text(plan);
@@ -198,7 +203,8 @@ int run_diagnose(const CalibrationArgs& a) {
   j["engine"] = {{"runs", counters.runs}, {"cache_hits", counters.cache_hits}, {"failures", counters.failures},
                  {"core_seconds", counters.core_seconds}, {"core_hours", counters.core_seconds / 3600.0},
                  {"replaced_replicates", calibration::replacements_json(s.simulator->replacements())}};
-  j["plan"] = calibration::to_json(plan);
+  j["plan"] = first_plan;
+  if (resumed) j["plan_at_resume"] = calibration::to_json(plan);
   io::write_json(s.out / "diagnosis.json", j);
   io::write_text(s.out / "report.md", calibration::diagnosis_report(s.dataset, s.model, d));
   if (!d.ok) {
