@@ -134,11 +134,12 @@ int run_diagnose(const CalibrationArgs& a) {
   // to plan_resumed.json.
   const calibration::DiagnosisPlan plan =
       calibration::plan_diagnosis(*s.simulator, s.dataset, s.model, candidates, o, session_cost_model(s), s.service->concurrency());
+  const json plan_json = calibration::to_json(plan);
   const bool resumed = s.service->ledger_runs_at_open() > 0 && fs::exists(s.out / "plan.json");
-  const json first_plan = resumed ? io::read_json(s.out / "plan.json") : calibration::to_json(plan);
-  io::write_json(s.out / (resumed ? "plan_resumed.json" : "plan.json"), calibration::to_json(plan));
+  const json first_plan = resumed ? io::read_json(s.out / "plan.json") : plan_json;
+  io::write_json(s.out / (resumed ? "plan_resumed.json" : "plan.json"), plan_json);
   if (a.estimate) {
-    if (a.json) std::cout << calibration::to_json(plan).dump(2) << "\n";
+    if (a.json) std::cout << plan_json.dump(2) << "\n";
     else std::cout << calibration::plan_text(plan);
     return 0;
   }
@@ -203,8 +204,7 @@ int run_diagnose(const CalibrationArgs& a) {
   j["engine"] = {{"runs", counters.runs}, {"cache_hits", counters.cache_hits}, {"failures", counters.failures},
                  {"core_seconds", counters.core_seconds}, {"core_hours", counters.core_seconds / 3600.0},
                  {"replaced_replicates", calibration::replacements_json(s.simulator->replacements())}};
-  j["plan"] = first_plan;
-  if (resumed) j["plan_at_resume"] = calibration::to_json(plan);
+  j["plan"] = first_plan;  // a resume's own plan is in plan_resumed.json
   io::write_json(s.out / "diagnosis.json", j);
   io::write_text(s.out / "report.md", calibration::diagnosis_report(s.dataset, s.model, d));
   if (!d.ok) {

@@ -40,11 +40,9 @@ json physics(json j, const std::string& folder) {
       // Costs and the plan's wall times (which depend on the ranks: serial vs mpirun) are not
       // physics, nor the plan's list of its largest costs (ordered by those costs: candidates of
       // nearly equal cost, friction and packing_friction, swap places when a resumed plan prices
-      // runs from the ledger), nor the plan a resumed diagnosis makes again for its ETA
-      // (plan_at_resume: only a resumed run has one; its plan.json is the first run's).
+      // runs from the ledger).
       if (k.find("core_seconds") == std::string::npos && k.find("core_hours") == std::string::npos &&
-          k.find("wall_hours") == std::string::npos && k.find("wall_seconds") == std::string::npos && k != "largest" &&
-          k != "plan_at_resume")
+          k.find("wall_hours") == std::string::npos && k.find("wall_seconds") == std::string::npos && k != "largest")
         out[k] = physics(v, folder);
     return out;
   }
